@@ -1,0 +1,1 @@
+"""companion: the companion-computer side — trajectory automaton, load controller, mass estimator."""

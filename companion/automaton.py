@@ -1,0 +1,176 @@
+"""The trajectory hybrid automaton of Sec. 5.4 (eight locations, Table 1, betas of Table 4).
+
+The reference is generated in path coordinates: ``s`` along the horizontal unit vector ``t``
+from the start point to the landing point, and ``h`` the height above the start point (the
+ground). ``p_ld = start + s t + h e3``. The paper's e1 is ``t`` (its missions fly along x).
+
+Locations (numbers as in the paper) and their activities (Table 1):
+
+=====  ==========  ===========================  ===========================
+ loc   name        vertical                     along-track
+=====  ==========  ===========================  ===========================
+ 1     LO          ḣ = β8 (climb)               s constant
+ 2     R0V-RCF     ḧ = -β9                      s̈ = β10
+ 3     M0V-RCF     ḣ = 0                        s̈ = β10
+ 4     R0V-MCF     ḧ = -β9                      ṡ = cruise (β2)
+ 5     M0V-MCF     ḣ = 0                        ṡ = cruise (β2)
+ 6     L-R0F       ḣ = -β4                      s̈ = -a_stop (≈ β11)
+ 7     L-HLZ       ḣ = -β4                      s constant
+ 8     FA-HLZ      h = β7, ḣ = 0                s constant
+=====  ==========  ===========================  ===========================
+
+Guards (interpretation of the missing Figure 4; reasons in docs/automaton.md):
+
+- 1 → 2  measured load height ≥ β1 (lift-off threshold);
+- R0V → M0V (2→3, 4→5)  reference vertical speed ḣ ≤ 0; jump sets ḣ = 0;
+- RCF → MCF (2→4, 3→5)  reference forward speed ṡ ≥ β2; jump sets ṡ = β2;
+  (2 → 5 when both hold in the same step);
+- 2, 3, 4, 5 → 6  the landing zone is close: remaining distance ``D - s ≤ ṡ² / (2 β11)``;
+  the jump sets ḣ = -β4 and the deceleration ``a_stop = ṡ² / (2 (D - s))`` (≥ β11 by at most
+  one step's travel) so that the reference stops exactly on the landing point. From 2, 3, 4
+  this is the paper's early jump for a landing zone close to the lift-off point;
+- 6 → 7  reference forward speed reaches 0 (the step is cut at the stop; ṡ = 0, s = D);
+- 7 → 8  measured load height ≤ β6; the jump sets h = β7, ḣ = 0.
+
+A transit-only mission (the paper's second simulation) never takes the guards to 6.
+The activities are constant-acceleration or constant-velocity, so each step is integrated
+exactly (no integration error in the reference).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+from longline import vec as v
+from longline.jit import njit
+from longline.vec import Vec3
+
+LO, R0V_RCF, M0V_RCF, R0V_MCF, M0V_MCF, L_R0F, L_HLZ, FA_HLZ = 1, 2, 3, 4, 5, 6, 7, 8
+LOCATION_NAMES = {1: "LO", 2: "R0V-RCF", 3: "M0V-RCF", 4: "R0V-MCF", 5: "M0V-MCF",
+                  6: "L-R0F", 7: "L-HLZ", 8: "FA-HLZ"}
+
+
+class TrajConst(NamedTuple):
+    """Mission geometry and betas as the compiled automaton takes them."""
+
+    start: Vec3  # start point on the ground (world, z up) [m]
+    t: Vec3  # unit horizontal direction start -> landing point
+    distance_m: float  # D, horizontal distance start -> landing point
+    transit_only: bool
+    liftoff_height_m: float  # beta1
+    cruise_speed_m_s: float  # beta2
+    descent_speed_m_s: float  # beta4
+    touchdown_height_m: float  # beta6
+    final_height_m: float  # beta7
+    climb_rate_m_s: float  # beta8
+    vertical_decel_m_s2: float  # beta9
+    forward_accel_m_s2: float  # beta10
+    forward_decel_m_s2: float  # beta11
+
+
+class AutomatonState(NamedTuple):
+    loc: int
+    s: float  # along-track reference position [m]
+    ds: float  # along-track reference speed [m/s]
+    dds: float  # along-track reference acceleration [m/s^2] (held in 6: a_stop)
+    h: float  # reference height above the ground [m]
+    dh: float  # reference vertical speed [m/s]
+
+
+class Reference(NamedTuple):
+    p: Vec3  # p_ld [m]
+    v: Vec3  # ṗ_ld [m/s]
+    a: Vec3  # p̈_ld [m/s^2]
+    loc: int
+
+
+@njit
+def initial_state(tc):
+    """Location 1 at the start point, climbing at β8."""
+    return AutomatonState(LO, 0.0, 0.0, 0.0, 0.0, tc.climb_rate_m_s)
+
+
+@njit
+def _vertical_accel(loc, tc):
+    if loc == R0V_RCF or loc == R0V_MCF:
+        return -tc.vertical_decel_m_s2
+    return 0.0
+
+
+@njit
+def _along_accel(st, tc):
+    if st.loc == R0V_RCF or st.loc == M0V_RCF:
+        return tc.forward_accel_m_s2
+    if st.loc == L_R0F:
+        return st.dds
+    return 0.0
+
+
+@njit
+def reference(st, tc):
+    """``p_ld, ṗ_ld, p̈_ld`` in the world frame for the automaton state ``st``."""
+    p = v.add(v.axpy(st.s, tc.t, tc.start), (0.0, 0.0, st.h))
+    vel = v.add(v.scale(st.ds, tc.t), (0.0, 0.0, st.dh))
+    acc = v.add(v.scale(_along_accel(st, tc), tc.t), (0.0, 0.0, _vertical_accel(st.loc, tc)))
+    return Reference(p, vel, acc, st.loc)
+
+
+@njit
+def _landing_zone_close(s, ds, tc):
+    """Guard to 6: the remaining distance is within the stopping distance at β11."""
+    return tc.distance_m - s <= ds * ds / (2.0 * tc.forward_decel_m_s2)
+
+
+@njit
+def step(st, dt, load_s_m, load_h_m, tc):
+    """Advance the reference by ``dt`` [s] in the current location, then take the guards.
+
+    ``load_s_m`` and ``load_h_m`` are the measured load's along-track position and height
+    (the automaton's inputs w of Sec. 5.4). Returns the new ``AutomatonState``.
+    """
+    loc = st.loc
+    # --- flow: exact integration of the location's activity over dt ---
+    ah = _vertical_accel(loc, tc)
+    h = st.h + st.dh * dt + 0.5 * ah * dt * dt
+    dh = st.dh + ah * dt
+    a_s = _along_accel(st, tc)
+    s = st.s + st.ds * dt + 0.5 * a_s * dt * dt
+    ds = st.ds + a_s * dt
+    if loc == L_R0F and ds <= 0.0:  # cut the step where the speed reaches zero
+        s = st.s + st.ds * st.ds / (2.0 * -a_s) if a_s < 0.0 else st.s
+        ds = 0.0
+    dds = st.dds
+    # --- guards and jumps ---
+    if loc == LO:
+        if load_h_m >= tc.liftoff_height_m:
+            loc = R0V_RCF
+    elif loc == R0V_RCF or loc == M0V_RCF or loc == R0V_MCF:
+        vert_done = loc == M0V_RCF or dh <= 0.0
+        fwd_done = loc == R0V_MCF or ds >= tc.cruise_speed_m_s
+        if vert_done:
+            dh = 0.0
+        if fwd_done:
+            ds = tc.cruise_speed_m_s
+        if vert_done and fwd_done:
+            loc = M0V_MCF
+        elif vert_done:
+            loc = M0V_RCF
+        elif fwd_done:
+            loc = R0V_MCF
+    if (loc >= R0V_RCF and loc <= M0V_MCF and not tc.transit_only
+            and _landing_zone_close(s, ds, tc)):
+        loc = L_R0F
+        dh = -tc.descent_speed_m_s
+        rem = tc.distance_m - s
+        dds = -ds * ds / (2.0 * rem) if rem > 1e-9 else -tc.forward_decel_m_s2
+        if rem <= 1e-9:
+            ds = 0.0
+    elif loc == L_R0F and ds <= 0.0:
+        loc = L_HLZ
+        ds = 0.0
+        dds = 0.0
+    elif loc == L_HLZ and load_h_m <= tc.touchdown_height_m:
+        loc = FA_HLZ
+        h = tc.final_height_m
+        dh = 0.0
+    return AutomatonState(loc, s, ds, dds, h, dh)

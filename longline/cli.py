@@ -1,0 +1,140 @@
+"""The ``longline`` command line.
+
+Exit codes: 0 success; 1 the command ran but the flight failed (diverged, timed out or not
+stable); 2 bad input (mission file, flag): nothing was flown.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from enum import Enum
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="longline: a quadrotor carrying a cable-suspended load of unknown mass.")
+err = Console(stderr=True)
+out = Console()
+
+EXIT_OK, EXIT_FLIGHT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def _load(path: Path):
+    from mission.schema import MissionError, load_mission
+
+    try:
+        return load_mission(path)
+    except MissionError as e:
+        err.print(f"[red]error:[/red] {e}", markup=True, highlight=False)
+        raise typer.Exit(EXIT_BAD_INPUT) from None
+
+
+@app.command()
+def sim(mission: Annotated[Path, typer.Argument(help="mission file (.yaml, .yml or .json)")],
+        out_dir: Annotated[Path, typer.Option("--out", help="directory for log.csv, summary.json, plots.png")],
+        plot: Annotated[bool, typer.Option(help="draw plots.png (Figure 5 panels)")] = True) -> None:
+    """Fly one mission in process (no sockets) and write its log, summary and plots."""
+    from longline import sim as simulator
+
+    m = _load(mission)
+    with err.status(f"flying {m.name} ..."):
+        r = simulator.run(m)
+        s = simulator.write_outputs(r, out_dir, plot=plot)
+    out.print_json(json.dumps({k: s[k] for k in (
+        "status", "stable", "sim_time_s", "realtime_factor", "final_location", "landing_error_m",
+        "mass_settle_s", "mass_overshoot_kg", "peak_thrust_n")}))
+    err.print(f"wrote {out_dir}/log.csv, summary.json" + (", plots.png" if plot else ""))
+    raise typer.Exit(EXIT_OK if s["stable"] else EXIT_FLIGHT_FAILED)
+
+
+class SweepName(str, Enum):
+    paper_mass = "paper-mass"
+    paper_velocity = "paper-velocity"
+    paper_fast = "paper-fast"
+
+
+@app.command()
+def sweep(name: Annotated[SweepName, typer.Argument(help="which of the paper's experiments")],
+          out_dir: Annotated[Path, typer.Option("--out", help="directory for the runs, sweep.json, plots.png")],
+          jobs: Annotated[Optional[int], typer.Option(min=1, help="worker processes (default: all cores)")] = None) -> None:
+    """Run one of the paper's experiments (Sec. 7): a mission swept over one parameter."""
+    from longline.sweep import run_sweep
+
+    table = run_sweep(name.value, out_dir, jobs=jobs)
+    t = Table(title=f"{name.value} — {table['figure']}  ({table['wall_time_s']:.1f} s wall, {table['jobs']} jobs)")
+    for col in ("run", "status", "stable", "final loc", "landing err [mm]", "settle [s]", "overshoot [%]", "peak f [N]"):
+        t.add_column(col)
+    for row in table["runs"]:
+        masses = row["mass_overshoot_kg"]
+        t.add_row(row["run"], row["status"], str(row["stable"]), str(row["final_location"]),
+                  "-" if row["landing_error_m"] is None else f"{row['landing_error_m'] * 1e3:.2f}",
+                  ", ".join("-" if x is None else f"{x:.2f}" for x in row["mass_settle_s"]),
+                  ", ".join("-" if x is None else f"{x:.4f}" for x in masses),
+                  f"{row['peak_thrust_n']:.2f}")
+    t.columns[6].header = "overshoot [kg]"
+    out.print(t)
+    err.print(f"wrote {out_dir}/sweep.json, plots.png and one folder per run")
+    raise typer.Exit(EXIT_OK if all(r["stable"] for r in table["runs"]) else EXIT_FLIGHT_FAILED)
+
+
+@app.command()
+def bench(quick: Annotated[bool, typer.Option(help="fewer iterations (a smoke run)")] = False,
+          as_json: Annotated[bool, typer.Option("--json", help="print JSON instead of a table")] = False) -> None:
+    """Measure µs per plant / controller step, the real-time factor and the sweep wall time."""
+    from longline.bench import run
+
+    with err.status("benchmarking ..."):
+        res = run(quick)
+    if as_json:
+        out.print_json(json.dumps(res))
+        return
+    t = Table(title="longline bench")
+    t.add_column("figure")
+    t.add_column("value", justify="right")
+    for k, v in res.items():
+        t.add_row(k, f"{v:.4g}" if isinstance(v, float) else str(v))
+    out.print(t)
+
+
+@app.command()
+def validate(mission: Annotated[Path, typer.Argument(help="mission file to check")]) -> None:
+    """Check a mission file; print the planned flight. Exit 2 if it cannot be flown."""
+    from companion.automaton import LOCATION_NAMES
+    from companion.plan import plan
+
+    m = _load(mission)
+    p = plan(m.betas, m.start, m.landing, m.phases == "transit", m.sim.max_duration_s)
+    out.print(f"{mission}: ok — {m.name}, {m.phases}, {m.distance_m:.2f} m, planned "
+              f"{p.duration_s:.1f} s through " + " → ".join(f"{k} {LOCATION_NAMES[k]}" for k in p.locations))
+
+
+@app.command()
+def params(as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False) -> None:
+    """List every mission parameter with its default, unit and allowed range."""
+    from longline.params import describe
+    from mission.schema import Mission
+
+    rows = describe(Mission)
+    if as_json:
+        out.print_json(json.dumps(rows, default=str))
+        return
+    t = Table(title="mission parameters")
+    for col in ("name", "default", "unit", "min", "max", "meaning"):
+        t.add_column(col)
+    for r in rows:
+        t.add_row(r["name"], str(r["default"]), r["unit"], "" if r["min"] is None else f"{r['min']:g}",
+                  "" if r["max"] is None else f"{r['max']:g}", r["doc"])
+    out.print(t)
+
+
+def main() -> None:
+    app()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,176 @@
+"""The mission file: schema (pydantic), validation and loading (YAML or JSON).
+
+A mission says where the load starts and lands, how the automaton flies (the betas of
+Table 4), which mass changes happen in flight, and — for the in-process simulator — the true
+vehicle, the autopilot and the companion's parameters. Units are in the field names; every
+field has a default where the paper gives one. ``longline params`` lists them all.
+
+Loading is all-or-nothing: a file that is not valid YAML/JSON, has an unknown or mistyped
+field, a NaN, a negative mass, or a landing point the automaton cannot reach raises
+:class:`MissionError` whose message names each offending field.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import ValidationError, model_validator
+
+from companion.params import Betas, CompanionParams
+from longline.params import Params, param
+from sitl_plant.params import AutopilotParams, VehicleParams
+
+SCHEMA = "longline.mission/1"
+
+
+class MissionError(ValueError):
+    """A mission file that cannot be flown; the message names the problem and the field."""
+
+
+class PointM(Params):
+    """A point in the world frame (x forward, y left, z up) [m]."""
+
+    x_m: float = param(0.0, "m", ge=-1e5, le=1e5)
+    y_m: float = param(0.0, "m", ge=-1e5, le=1e5)
+    z_m: float = param(0.0, "m", ge=-1e5, le=1e5)
+
+
+class MassEvent(Params):
+    """A change of the true load mass in flight; exactly one trigger."""
+
+    at_time_s: float | None = param(None, "s", ge=0.0, doc="trigger: simulation time")
+    at_load_along_m: float | None = param(None, "m", doc="trigger: load's along-track position "
+                                                          "(the paper: x = 5 m)")
+    mass_change_kg: float = param(-0.02, "kg", ge=-100.0, le=100.0,
+                                  doc="added to the true load mass (negative: a drop)")
+
+    @model_validator(mode="after")
+    def _one_trigger(self) -> "MassEvent":
+        if (self.at_time_s is None) == (self.at_load_along_m is None):
+            raise ValueError("give exactly one of at_time_s or at_load_along_m")
+        return self
+
+
+class SimParams(Params):
+    """Settings of the in-process simulator."""
+
+    physics_rate_hz: float = param(1000.0, "Hz", ge=100.0, le=20000.0, doc="fixed RK4 step rate")
+    max_duration_s: float = param(300.0, "s", gt=0.0, le=36000.0, doc="hard stop of a run")
+    hold_after_touchdown_s: float = param(10.0, "s", ge=0.0, le=3600.0,
+                                          doc="time flown in location 8 before a full mission ends")
+    log_rate_hz: float = param(100.0, "Hz", gt=0.0, le=20000.0, doc="rows per second in log.csv")
+    stable_max_load_err_m: float = param(1.0, "m", gt=0.0, le=1e3,
+                                         doc="a run whose load position error exceeds this is not stable")
+
+
+class Mission(Params):
+    """A mission: geometry, automaton parameters, mass events and simulation settings."""
+
+    schema_: Literal["longline.mission/1"] = param(SCHEMA, "-", doc="schema version")
+    name: str = param("mission", "-", doc="label used in plots and summaries")
+    phases: Literal["full", "transit"] = param(
+        "full", "-", doc="full: lift-off, transit, landing; transit: the first two phases only")
+    start: PointM = PointM()
+    landing_point: PointM | None = param(None, "m", doc="default: start + beta5 along x")
+    betas: Betas = Betas()
+    events: list[MassEvent] = param([], "-", doc="true load-mass changes in flight")
+    vehicle: VehicleParams = VehicleParams()
+    autopilot: AutopilotParams = AutopilotParams()
+    companion: CompanionParams = CompanionParams()
+    sim: SimParams = SimParams()
+
+    model_config = Params.model_config | {"populate_by_name": True}
+
+    @model_validator(mode="before")
+    @classmethod
+    def _schema_alias(cls, data: Any) -> Any:
+        if isinstance(data, dict) and "schema" in data:
+            data = dict(data)
+            data["schema_"] = data.pop("schema")
+        return data
+
+    @property
+    def landing(self) -> PointM:
+        if self.landing_point is not None:
+            return self.landing_point
+        s = self.start
+        return PointM(x_m=s.x_m + self.betas.landing_distance_m, y_m=s.y_m, z_m=s.z_m)
+
+    @property
+    def distance_m(self) -> float:
+        a, b = self.start, self.landing
+        return math.hypot(b.x_m - a.x_m, b.y_m - a.y_m)
+
+    @model_validator(mode="after")
+    def _feasible(self) -> "Mission":
+        if self.landing_point is not None and self.landing_point.z_m != self.start.z_m:
+            raise ValueError("landing_point.z_m: the landing point must be on the ground, at the "
+                             f"start's height {self.start.z_m} m")
+        if self.distance_m < 0.05:
+            raise ValueError("landing_point: must be at least 0.05 m from the start (horizontally)")
+        m = self.vehicle.load_mass_kg
+        for i, ev in enumerate(self.events):
+            m += ev.mass_change_kg
+            if m <= 0.0:
+                raise ValueError(f"events.{i}.mass_change_kg: leaves a load mass of {m:.4g} kg; "
+                                 "the paper's taut-cable plant needs a load (> 0)")
+        ratio = self.sim.physics_rate_hz / self.companion.rate_hz
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError("companion.rate_hz: must divide sim.physics_rate_hz "
+                             f"({self.sim.physics_rate_hz:g} Hz) into a whole number of steps")
+        from companion.plan import plan  # local: the plan needs the compiled automaton
+
+        p = plan(self.betas, self.start, self.landing, self.phases == "transit",
+                 self.sim.max_duration_s)
+        if not self.phases == "transit":
+            if p.min_height_m < self.betas.final_height_m - 1e-9:
+                raise ValueError(
+                    f"betas.cruise_speed_m_s: landing point unreachable — at {self.betas.cruise_speed_m_s} m/s "
+                    f"the automaton's descent reaches the ground ({p.min_height_m:.2f} m) before the "
+                    "forward deceleration ends (paper automaton; fly phases: transit)")
+        if p.duration_s + self.sim.hold_after_touchdown_s > self.sim.max_duration_s:
+            what = "betas.transit_end_m" if self.phases == "transit" else "landing_point"
+            raise ValueError(f"{what}: unreachable within sim.max_duration_s "
+                             f"({self.sim.max_duration_s:g} s): the planned flight takes "
+                             f"{p.duration_s:.1f} s")
+        return self
+
+
+def _format(err: ValidationError) -> str:
+    lines = []
+    for e in err.errors():
+        loc = ".".join(str(x) for x in e["loc"]) or "(mission)"
+        loc = loc.replace("schema_", "schema")
+        msg = e["msg"].removeprefix("Value error, ")
+        got = e.get("input")
+        tail = f" (got {got!r})" if not isinstance(got, dict | list | tuple) and e["type"] != "value_error" else ""
+        lines.append(f"{loc}: {msg}{tail}")
+    return "\n".join(lines)
+
+
+def parse_mission(data: Any, source: str = "mission") -> Mission:
+    """Validate already-parsed mission data (a dict)."""
+    if not isinstance(data, dict):
+        raise MissionError(f"{source}: a mission is a mapping of fields, got {type(data).__name__}")
+    try:
+        return Mission.model_validate(data)
+    except ValidationError as err:
+        raise MissionError(f"{source}: invalid mission\n{_format(err)}") from None
+
+
+def load_mission(path: str | Path) -> Mission:
+    """Read and validate a mission file (``.yaml``, ``.yml`` or ``.json``)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as err:
+        raise MissionError(f"{path}: cannot read: {err.strerror or err}") from None
+    try:
+        data = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
+    except (yaml.YAMLError, json.JSONDecodeError) as err:
+        raise MissionError(f"{path}: not valid {'JSON' if path.suffix == '.json' else 'YAML'}: {err}") from None
+    return parse_mission(data, str(path))
