@@ -21,6 +21,7 @@ from companion.controller import companion_init, companion_step
 from longline import sim
 from longline.jit import JIT_ENABLED, njit
 from longline.kernel import measure
+from longline.vec import quat_normalize, quat_to_mat
 from mission.examples import EXAMPLES
 from mission.schema import load_mission
 from sitl_plant.attitude import attitude_control
@@ -47,8 +48,9 @@ def _companion_loop(s, m_hat, cc, dt, n):
 @njit
 def _attitude_loop(r, w, r_d, w_d, dw_d, ac, n):
     acc = 0.0
-    for _ in range(n):
-        out = attitude_control(r, w, r_d, w_d, dw_d, ac)
+    for i in range(n):  # attitude and rate change every call so the compiler cannot hoist the law
+        ri = quat_to_mat(quat_normalize((1.0, 1e-7 * i, 0.0, 0.0)))  # as the kernel does each step
+        out = attitude_control(ri, (w[0] + 1e-9 * i, w[1], w[2]), r_d, w_d, dw_d, ac)
         acc += out.tau[0]
     return acc
 
