@@ -14,12 +14,13 @@ from typing import Annotated, Optional
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="longline: a quadrotor carrying a cable-suspended load of unknown mass.")
-err = Console(stderr=True)
-out = Console()
+err = Console(stderr=True, highlight=False)
+out = Console(highlight=False, width=None if sys.stdout.isatty() else 160)
 
 EXIT_OK, EXIT_FLIGHT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -30,8 +31,16 @@ def _load(path: Path):
     try:
         return load_mission(path)
     except MissionError as e:
-        err.print(f"[red]error:[/red] {e}", markup=True, highlight=False)
+        err.print(f"[red]error:[/red] {escape(str(e))}")
         raise typer.Exit(EXIT_BAD_INPUT) from None
+
+
+def _out_dir(path: Path) -> Path:
+    """Refuse an ``--out`` that exists and is not a directory, before anything is flown."""
+    if path.exists() and not path.is_dir():
+        err.print(f"[red]error:[/red] --out: {escape(str(path))} exists and is not a directory")
+        raise typer.Exit(EXIT_BAD_INPUT)
+    return path
 
 
 @app.command()
@@ -42,13 +51,14 @@ def sim(mission: Annotated[Path, typer.Argument(help="mission file (.yaml, .yml 
     from longline import sim as simulator
 
     m = _load(mission)
-    with err.status(f"flying {m.name} ..."):
+    _out_dir(out_dir)
+    with err.status(f"flying {escape(m.name)} ..."):
         r = simulator.run(m)
         s = simulator.write_outputs(r, out_dir, plot=plot)
     out.print_json(json.dumps({k: s[k] for k in (
         "status", "stable", "sim_time_s", "realtime_factor", "final_location", "landing_error_m",
         "mass_settle_s", "mass_overshoot_kg", "peak_thrust_n")}))
-    err.print(f"wrote {out_dir}/log.csv, summary.json" + (", plots.png" if plot else ""))
+    err.print(f"wrote {escape(str(out_dir))}/log.csv, summary.json" + (", plots.png" if plot else ""))
     raise typer.Exit(EXIT_OK if s["stable"] else EXIT_FLIGHT_FAILED)
 
 
@@ -65,20 +75,20 @@ def sweep(name: Annotated[SweepName, typer.Argument(help="which of the paper's e
     """Run one of the paper's experiments (Sec. 7): a mission swept over one parameter."""
     from longline.sweep import run_sweep
 
-    table = run_sweep(name.value, out_dir, jobs=jobs)
+    table = run_sweep(name.value, _out_dir(out_dir), jobs=jobs)
     t = Table(title=f"{name.value} — {table['figure']}  ({table['wall_time_s']:.1f} s wall, {table['jobs']} jobs)")
     for col in ("run", "status", "stable", "final loc", "landing err [mm]", "settle [s]", "overshoot [%]", "peak f [N]"):
         t.add_column(col)
     for row in table["runs"]:
         masses = row["mass_overshoot_kg"]
-        t.add_row(row["run"], row["status"], str(row["stable"]), str(row["final_location"]),
+        t.add_row(escape(row["run"]), row["status"], str(row["stable"]), str(row["final_location"]),
                   "-" if row["landing_error_m"] is None else f"{row['landing_error_m'] * 1e3:.2f}",
                   ", ".join("-" if x is None else f"{x:.2f}" for x in row["mass_settle_s"]),
                   ", ".join("-" if x is None else f"{x:.4f}" for x in masses),
                   f"{row['peak_thrust_n']:.2f}")
     t.columns[6].header = "overshoot [kg]"
     out.print(t)
-    err.print(f"wrote {out_dir}/sweep.json, plots.png and one folder per run")
+    err.print(f"wrote {escape(str(out_dir))}/sweep.json, plots.png and one folder per run")
     raise typer.Exit(EXIT_OK if all(r["stable"] for r in table["runs"]) else EXIT_FLIGHT_FAILED)
 
 
@@ -109,7 +119,7 @@ def validate(mission: Annotated[Path, typer.Argument(help="mission file to check
 
     m = _load(mission)
     p = plan(m.betas, m.start, m.landing, m.phases == "transit", m.sim.max_duration_s)
-    out.print(f"{mission}: ok — {m.name}, {m.phases}, {m.distance_m:.2f} m, planned "
+    out.print(f"{escape(str(mission))}: ok — {escape(m.name)}, {m.phases}, {m.distance_m:.2f} m, planned "
               f"{p.duration_s:.1f} s through " + " → ".join(f"{k} {LOCATION_NAMES[k]}" for k in p.locations))
 
 
@@ -127,8 +137,8 @@ def params(as_json: Annotated[bool, typer.Option("--json", help="print JSON")] =
     for col in ("name", "default", "unit", "min", "max", "meaning"):
         t.add_column(col)
     for r in rows:
-        t.add_row(r["name"], str(r["default"]), r["unit"], "" if r["min"] is None else f"{r['min']:g}",
-                  "" if r["max"] is None else f"{r['max']:g}", r["doc"])
+        t.add_row(r["name"], escape(str(r["default"])), r["unit"], "" if r["min"] is None else f"{r['min']:g}",
+                  "" if r["max"] is None else f"{r['max']:g}", escape(r["doc"]))
     out.print(t)
 
 

@@ -33,7 +33,7 @@ def describe(model: type[BaseModel], prefix: str = "") -> list[dict[str, Any]]:
     for name, field in model.model_fields.items():
         ann = field.annotation
         if isinstance(ann, type) and issubclass(ann, BaseModel):
-            rows += describe(ann, f"{prefix}{name}.")
+            rows += describe(ann, f"{prefix}{field.alias or name}.")
             continue
         extra = field.json_schema_extra if isinstance(field.json_schema_extra, dict) else {}
         lo = hi = None
@@ -42,6 +42,6 @@ def describe(model: type[BaseModel], prefix: str = "") -> list[dict[str, Any]]:
                 getattr(m, "gt", None) if getattr(m, "gt", None) is not None else lo)
             hi = getattr(m, "le", None) if getattr(m, "le", None) is not None else (
                 getattr(m, "lt", None) if getattr(m, "lt", None) is not None else hi)
-        rows.append({"name": prefix + name, "default": field.default, "unit": extra.get("unit", ""),
+        rows.append({"name": prefix + (field.alias or name), "default": field.default, "unit": extra.get("unit", ""),
                      "min": lo, "max": hi, "doc": field.description or ""})
     return rows

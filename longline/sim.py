@@ -179,7 +179,7 @@ def write_outputs(r: SimResult, out: Path, plot: bool = True) -> dict[str, Any]:
     summary = summarize(r)
     write_log_csv(r, out / "log.csv")
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    (out / "mission.json").write_text(r.mission.model_dump_json(indent=2, by_alias=False) + "\n")
+    (out / "mission.json").write_text(r.mission.model_dump_json(indent=2, by_alias=True) + "\n")
     if plot:
         from longline.plots import figure5
 

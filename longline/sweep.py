@@ -7,6 +7,7 @@ Runs execute on a local process pool, one process per core by default.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import multiprocessing as mp
 import os
@@ -92,7 +93,8 @@ def run_sweep(name: str, out: Path, jobs: int | None = None, progress: bool = Tr
                 results[n] = (s, log)
                 bar.advance(task)
         else:
-            sim.run(ms[0])  # compile (or load the compiled cache) once; forked workers inherit it
+            # compile (or load the compiled cache) once, on a few steps; forked workers inherit it
+            sim.run(ms[0], dataclasses.replace(sim.build(ms[0]), n_max=2))
             with ProcessPoolExecutor(max_workers=min(jobs, len(ms)),
                                      mp_context=mp.get_context("fork")) as pool:
                 futs = [pool.submit(_run_one, m, out / m.name) for m in ms]

@@ -14,11 +14,12 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import ValidationError, model_validator
+from pydantic import Field, ValidationError, model_validator
 
 from companion.params import Betas, CompanionParams
 from longline.params import Params, param
@@ -70,7 +71,8 @@ class SimParams(Params):
 class Mission(Params):
     """A mission: geometry, automaton parameters, mass events and simulation settings."""
 
-    schema_: Literal["longline.mission/1"] = param(SCHEMA, "-", doc="schema version")
+    schema_: Literal["longline.mission/1"] = Field(SCHEMA, alias="schema", description="schema version",
+                                                   json_schema_extra={"unit": "-"})
     name: str = param("mission", "-", doc="label used in plots and summaries")
     phases: Literal["full", "transit"] = param(
         "full", "-", doc="full: lift-off, transit, landing; transit: the first two phases only")
@@ -83,15 +85,6 @@ class Mission(Params):
     companion: CompanionParams = CompanionParams()
     sim: SimParams = SimParams()
 
-    model_config = Params.model_config | {"populate_by_name": True}
-
-    @model_validator(mode="before")
-    @classmethod
-    def _schema_alias(cls, data: Any) -> Any:
-        if isinstance(data, dict) and "schema" in data:
-            data = dict(data)
-            data["schema_"] = data.pop("schema")
-        return data
 
     @property
     def landing(self) -> PointM:
@@ -112,16 +105,21 @@ class Mission(Params):
                              f"start's height {self.start.z_m} m")
         if self.distance_m < 0.05:
             raise ValueError("landing_point: must be at least 0.05 m from the start (horizontally)")
+        # events fire in the order of their triggers, not of the list: check the worst order
+        # (every drop before any addition)
         m = self.vehicle.load_mass_kg
-        for i, ev in enumerate(self.events):
+        for i, ev in sorted(enumerate(self.events), key=lambda e: e[1].mass_change_kg):
             m += ev.mass_change_kg
             if m <= 0.0:
-                raise ValueError(f"events.{i}.mass_change_kg: leaves a load mass of {m:.4g} kg; "
-                                 "the paper's taut-cable plant needs a load (> 0)")
+                raise ValueError(f"events.{i}.mass_change_kg: the drops can leave a load mass of "
+                                 f"{m:.4g} kg; the paper's taut-cable plant needs a load (> 0)")
         ratio = self.sim.physics_rate_hz / self.companion.rate_hz
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ValueError("companion.rate_hz: must divide sim.physics_rate_hz "
                              f"({self.sim.physics_rate_hz:g} Hz) into a whole number of steps")
+        if self.phases == "transit" and self.betas.transit_end_m > self.distance_m:
+            raise ValueError(f"betas.transit_end_m: {self.betas.transit_end_m:g} m is beyond the landing "
+                             f"point ({self.distance_m:.2f} m along the track)")
         from companion.plan import plan  # local: the plan needs the compiled automaton
 
         p = plan(self.betas, self.start, self.landing, self.phases == "transit",
@@ -134,17 +132,45 @@ class Mission(Params):
                     "forward deceleration ends (paper automaton; fly phases: transit)")
         if p.duration_s + self.sim.hold_after_touchdown_s > self.sim.max_duration_s:
             what = "betas.transit_end_m" if self.phases == "transit" else "landing_point"
+            took = ("does not get there" if math.isinf(p.duration_s)
+                    else f"takes {p.duration_s:.1f} s (+ {self.sim.hold_after_touchdown_s:g} s hold)")
             raise ValueError(f"{what}: unreachable within sim.max_duration_s "
-                             f"({self.sim.max_duration_s:g} s): the planned flight takes "
-                             f"{p.duration_s:.1f} s")
+                             f"({self.sim.max_duration_s:g} s): the planned flight {took}")
         return self
+
+
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader with YAML 1.2 floats (``1e-4`` is a number) and no duplicate keys."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+    |\.[0-9_]+(?:[eE][-+][0-9]+)?
+    |[-+]?\.(?:inf|Inf|INF)
+    |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."))
+
+
+def _mapping(loader: _Loader, node: yaml.MappingNode, deep: bool = False) -> dict:
+    keys = set()
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        if key in keys:
+            raise yaml.constructor.ConstructorError(None, None, f"duplicate key {key!r}",
+                                                    key_node.start_mark)
+        keys.add(key)
+    return loader.construct_mapping(node, deep=deep)
+
+
+_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _mapping)
 
 
 def _format(err: ValidationError) -> str:
     lines = []
     for e in err.errors():
         loc = ".".join(str(x) for x in e["loc"]) or "(mission)"
-        loc = loc.replace("schema_", "schema")
         msg = e["msg"].removeprefix("Value error, ")
         got = e.get("input")
         tail = f" (got {got!r})" if not isinstance(got, dict | list | tuple) and e["type"] != "value_error" else ""
@@ -169,8 +195,10 @@ def load_mission(path: str | Path) -> Mission:
         text = path.read_text(encoding="utf-8")
     except OSError as err:
         raise MissionError(f"{path}: cannot read: {err.strerror or err}") from None
+    if not text.strip():
+        raise MissionError(f"{path}: empty file (a mission is a mapping of fields)")
     try:
-        data = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
+        data = json.loads(text) if path.suffix == ".json" else yaml.load(text, Loader=_Loader)  # noqa: S506
     except (yaml.YAMLError, json.JSONDecodeError) as err:
         raise MissionError(f"{path}: not valid {'JSON' if path.suffix == '.json' else 'YAML'}: {err}") from None
     return parse_mission(data, str(path))
