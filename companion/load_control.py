@@ -15,6 +15,7 @@ Two corrections to the equations as printed (derivation in docs/control.md):
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 from longline import vec as v
@@ -94,8 +95,10 @@ def mass_update(m_hat, rate, dt, c):
 
     The projection stops the integration at a bound while the rate points outwards, so the
     estimate can neither become negative nor run away, and it leaves a bound as soon as the
-    rate turns inwards (no wind-up).
+    rate turns inwards (no wind-up). A non-finite rate is not applied.
     """
+    if not math.isfinite(rate):
+        return m_hat
     m = m_hat + rate * dt
     if m < c.m_min:
         return c.m_min

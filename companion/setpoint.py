@@ -16,12 +16,15 @@ def desired_rotation(u, b1d):
 
     ``-Ŝ(b3)² b1 / |..|`` is ``b1`` projected onto the plane normal to ``b3``, normalised.
     ``b1d`` is the heading the trajectory asks for (the path direction: "x-vector facing
-    forward", Sec. 5). If ``b1d`` is parallel to ``b3`` the projection is undefined and body y
-    is used instead.
+    forward", Sec. 5). If ``b1d`` is parallel to ``b3`` the projection is undefined and world
+    x, then world y, is used instead (one of them is never parallel to ``b3``).
     """
     b3 = v.normalize(u)
     y = v.cross(b3, b1d)
     n = v.norm(y)
+    if n < 1e-9:
+        y = v.cross(b3, (1.0, 0.0, 0.0))
+        n = v.norm(y)
     if n < 1e-9:
         y = v.cross(b3, (0.0, 1.0, 0.0))
         n = v.norm(y)
