@@ -119,8 +119,8 @@ def summarize(r: SimResult) -> dict[str, Any]:
     settle, over = [], []
     for i0, i1 in zip(starts, bounds):
         s, o = _settling(t, L[:, c["mass_est_kg"]], L[:, c["mass_true_kg"]], i0, i1)
-        settle.append(s)
-        over.append(o)
+        settle.append(None if s is None else round(s, 6))
+        over.append(None if o is None else round(o, 9))
     e_p = L[:, c["load_pos_err_m"]]
     by_loc = {str(k): float(np.max(e_p[loc == k])) for k in sorted(set(loc.tolist()))}
     landing_error = None
@@ -148,7 +148,7 @@ def summarize(r: SimResult) -> dict[str, Any]:
         "final_location_name": LOCATION_NAMES.get(int(loc[-1])) if len(t) else None,
         "locations_visited": visits,
         "landing_error_m": landing_error,
-        "mass_event_times_s": [float(t[i]) for i in starts],
+        "mass_event_times_s": [round(float(t[i]), 6) for i in starts],
         "mass_true_kg": [float(L[i, c["mass_true_kg"]]) for i in starts],
         "mass_settle_s": settle,
         "mass_overshoot_kg": over,
