@@ -7,6 +7,7 @@ stable); 2 bad input (mission file, flag): nothing was flown.
 from __future__ import annotations
 
 import json
+import math
 import sys
 from enum import Enum
 from pathlib import Path
@@ -140,6 +141,33 @@ def params(as_json: Annotated[bool, typer.Option("--json", help="print JSON")] =
         t.add_row(r["name"], escape(str(r["default"])), r["unit"], "" if r["min"] is None else f"{r['min']:g}",
                   "" if r["max"] is None else f"{r['max']:g}", escape(r["doc"]))
     out.print(t)
+
+
+@app.command()
+def plant(
+    mavlink: Annotated[list[str], typer.Option(
+        "--mavlink", help="link: udpin://HOST:PORT (listen) or udpout://HOST:PORT (send to); repeat for several")] = ["udpin://127.0.0.1:14540"],  # noqa: B006
+    clock: Annotated[str, typer.Option(help="realtime | speedup=N | lockstep")] = "realtime",
+    config: Annotated[Optional[Path], typer.Option(help="plant config YAML/JSON (vehicle, autopilot, modes, rates, origin)")] = None,
+    load_mass_kg: Annotated[Optional[float], typer.Option(help="true load mass (overrides the config)")] = None,
+    tlog: Annotated[Optional[Path], typer.Option(help="MAVLink tlog of everything sent and received")] = None,
+    duration_s: Annotated[Optional[float], typer.Option(help="stop after this much simulated time")] = None,
+    stats: Annotated[Optional[Path], typer.Option(help="write counters and events as JSON on exit")] = None,
+) -> None:
+    """Run the SITL plant: a MAVLink 2 vehicle (PX4-like) flying the paper's physics."""
+    from sitl_plant.config import load_plant_config
+    from sitl_plant.server import Clock, PlantServer, UrlError
+
+    try:
+        cfg = load_plant_config(config, load_mass_kg)
+        clk = Clock.parse(clock)
+        if duration_s is not None and not (math.isfinite(duration_s) and duration_s > 0):
+            raise ValueError(f"--duration-s {duration_s}: must be a positive number")
+        server = PlantServer(cfg, mavlink, clk, tlog=tlog, duration_s=duration_s, stats_path=stats)
+    except (ValueError, UrlError, OSError) as e:
+        err.print(f"[red]error:[/red] {escape(str(e))}")
+        raise typer.Exit(EXIT_BAD_INPUT) from None
+    server.run()
 
 
 def main() -> None:

@@ -202,3 +202,21 @@ def mat_to_quat(m):
     if w < 0.0:
         w, x, y, z = -w, -x, -y, -z
     return quat_normalize((w, x, y, z))
+
+
+@njit
+def rotation_from_z_heading(b3, b1d):
+    """The rotation whose z axis is the unit ``b3`` and whose x axis is ``b1d`` projected onto
+    the plane normal to ``b3`` (eq 28's construction). If ``b1d`` is parallel to ``b3`` world x,
+    then world y, is used instead (one of them is never parallel to ``b3``)."""
+    y = cross(b3, b1d)
+    n = norm(y)
+    if n < 1e-9:
+        y = cross(b3, (1.0, 0.0, 0.0))
+        n = norm(y)
+    if n < 1e-9:
+        y = cross(b3, (0.0, 1.0, 0.0))
+        n = norm(y)
+    y = scale(1.0 / n, y)
+    x = cross(y, b3)
+    return mat_from_cols(x, y, b3)

@@ -188,9 +188,8 @@ def parse_mission(data: Any, source: str = "mission") -> Mission:
         raise MissionError(f"{source}: invalid mission\n{_format(err)}") from None
 
 
-def load_mission(path: str | Path) -> Mission:
-    """Read and validate a mission file (``.yaml``, ``.yml`` or ``.json``)."""
-    path = Path(path)
+def read_mapping(path: Path) -> dict:
+    """Parse a YAML or JSON file that must hold a mapping; ``MissionError`` names the problem."""
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as err:
@@ -201,4 +200,12 @@ def load_mission(path: str | Path) -> Mission:
         data = json.loads(text) if path.suffix == ".json" else yaml.load(text, Loader=_Loader)  # noqa: S506
     except (yaml.YAMLError, json.JSONDecodeError) as err:
         raise MissionError(f"{path}: not valid {'JSON' if path.suffix == '.json' else 'YAML'}: {err}") from None
-    return parse_mission(data, str(path))
+    if not isinstance(data, dict):
+        raise MissionError(f"{path}: a mapping of fields is expected, got {type(data).__name__}")
+    return data
+
+
+def load_mission(path: str | Path) -> Mission:
+    """Read and validate a mission file (``.yaml``, ``.yml`` or ``.json``)."""
+    path = Path(path)
+    return parse_mission(read_mapping(path), str(path))

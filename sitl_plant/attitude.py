@@ -39,3 +39,12 @@ def attitude_control(r, w_q, r_d, w_qd, dw_qd, c):
     jff = (c.jx * ff[0], c.jy * ff[1], c.jz * ff[2])
     tau = v.sub(v.add(v.add(v.scale(-c.k_r, e_r), v.scale(-c.k_w, e_w)), v.cross(w_q, jw)), jff)
     return AttitudeOutput(tau, e_r, e_w)
+
+
+@njit
+def rate_control(w_q, w_d, dw_d, c):
+    """Body-rate loop for rate-only setpoints (SET_ATTITUDE_TARGET ignoring the attitude):
+    eq (33) without the attitude term, ``τ = -k_w (ω - ω_d) + ω × Jω + J ω̇_d``."""
+    jw = (c.jx * w_q[0], c.jy * w_q[1], c.jz * w_q[2])
+    jdw = (c.jx * dw_d[0], c.jy * dw_d[1], c.jz * dw_d[2])
+    return v.add(v.add(v.scale(-c.k_w, v.sub(w_q, w_d)), v.cross(w_q, jw)), jdw)
