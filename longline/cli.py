@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+import time
 from enum import Enum
 from pathlib import Path
 from typing import Annotated, Optional
@@ -168,6 +169,106 @@ def plant(
         err.print(f"[red]error:[/red] {escape(str(e))}")
         raise typer.Exit(EXIT_BAD_INPUT) from None
     server.run()
+
+
+class Autopilot(str, Enum):
+    longline = "longline"
+    px4 = "px4"
+    ardupilot = "ardupilot"
+
+
+class LoadSource(str, Enum):
+    odometry = "odometry"
+    payload = "payload"
+
+
+ZenohEndpoint = Annotated[Optional[str], typer.Option("--zenoh", help="connect as a client to the Zenoh router at ENDPOINT (e.g. tcp/127.0.0.1:7447)")]
+ZenohConfig = Annotated[Optional[Path], typer.Option("--zenoh-config", help="a full Zenoh config file (JSON5)")]
+
+
+def _zenoh_args(endpoint: Optional[str], config: Optional[Path]) -> dict:
+    if endpoint and config:
+        err.print("[red]error:[/red] give --zenoh or --zenoh-config, not both")
+        raise typer.Exit(EXIT_BAD_INPUT)
+    from companion.bus import ZenohConfigError, zenoh_config
+
+    try:
+        zenoh_config(endpoint, config)  # validate now: a bad flag must not start anything
+    except ZenohConfigError as e:
+        err.print(f"[red]error:[/red] {escape(str(e))}")
+        raise typer.Exit(EXIT_BAD_INPUT) from None
+    return {"endpoint": endpoint, "config_file": config}
+
+
+@app.command()
+def companion(
+    mavlink: Annotated[str, typer.Option("--mavlink", help="autopilot link: udpin://, udpout://, tcpout://HOST:PORT or serial:///dev/X:BAUD")] = "udpout://127.0.0.1:14540",
+    vehicle: Annotated[str, typer.Option(help="vehicle name: Zenoh keys live under longline/<vehicle>/")] = "vehicle1",
+    autopilot: Annotated[Autopilot, typer.Option(help="autopilot profile")] = Autopilot.longline,
+    zenoh: ZenohEndpoint = None,
+    zenoh_config: ZenohConfig = None,
+    no_zenoh: Annotated[bool, typer.Option("--no-zenoh", help="run without the Zenoh node")] = False,
+    mission: Annotated[Optional[Path], typer.Option(help="load this mission at start (else upload one over Zenoh)")] = None,
+    start: Annotated[bool, typer.Option("--start", help="start the mission as soon as the autopilot is ready")] = False,
+    exit_when_done: Annotated[bool, typer.Option("--exit-when-done", help="exit after the flight has landed")] = False,
+    out_dir: Annotated[Optional[Path], typer.Option("--out", help="write log.csv, summary.json, plots.png here")] = None,
+    rate_hz: Annotated[Optional[float], typer.Option(min=10.0, max=2000.0, help="control rate (default: the mission's, 250 Hz)")] = None,
+    load_source: Annotated[LoadSource, typer.Option(help="odometry: the plant's load tracker; payload: ArduPilot's slung payload (sysid 2)")] = LoadSource.odometry,
+) -> None:
+    """Run the companion: fly missions against a MAVLink autopilot; Zenoh for telemetry and commands."""
+    from companion.flight import RequestError
+    from companion.main import run_companion
+    from companion.mavlink_link import LinkUrlError, pymavlink_device
+
+    try:
+        pymavlink_device(mavlink)
+    except LinkUrlError as e:
+        err.print(f"[red]error:[/red] {escape(str(e))}")
+        raise typer.Exit(EXIT_BAD_INPUT) from None
+    if start and mission is None:
+        err.print("[red]error:[/red] --start needs --mission")
+        raise typer.Exit(EXIT_BAD_INPUT)
+    m = _load(mission) if mission is not None else None
+    if out_dir is not None:
+        _out_dir(out_dir)
+    zargs = None if no_zenoh else _zenoh_args(zenoh, zenoh_config)
+    try:
+        result = run_companion(mavlink, vehicle, autopilot.value, m, start, out_dir, exit_when_done, zargs,
+                               rate_hz=rate_hz, load_source=load_source.value)
+    except RequestError as e:
+        err.print(f"[red]error:[/red] {escape(str(e))}")
+        raise typer.Exit(EXIT_BAD_INPUT) from None
+    if result is not None:
+        out.print_json(json.dumps({k: result.get(k) for k in ("status", "stable", "final_location", "landing_error_m", "mass_settle_s")}))
+        raise typer.Exit(EXIT_OK if result.get("stable") else EXIT_FLIGHT_FAILED)
+
+
+@app.command()
+def fly(
+    mission: Annotated[Path, typer.Argument(help="mission file")],
+    out_dir: Annotated[Path, typer.Option("--out", help="directory for the logs, tlog, summary.json, plots.png")],
+    realtime: Annotated[bool, typer.Option("--realtime", help="real time instead of lockstep")] = False,
+    port: Annotated[int, typer.Option(min=1024, max=65535, help="loopback UDP port of the MAVLink link")] = 14540,
+) -> None:
+    """Fly a mission end to end: the plant and the companion as separate processes (MAVLink on
+    loopback, Zenoh in peer mode), lockstep by default."""
+    from companion.flight import RequestError, mission_for_mavlink
+    from companion.main import fly as do_fly
+
+    m = _load(mission)
+    try:
+        mission_for_mavlink(m)
+    except RequestError as e:
+        err.print(f"[red]error:[/red] {escape(str(e))}")
+        raise typer.Exit(EXIT_BAD_INPUT) from None
+    _out_dir(out_dir)
+    t0 = time.perf_counter()
+    s = do_fly(mission, m, out_dir, realtime, port, [])
+    if s is None:
+        err.print("[red]error:[/red] the flight produced no summary (see plant.log)")
+        raise typer.Exit(EXIT_FLIGHT_FAILED)
+    err.print(f"flew {escape(m.name)} in {time.perf_counter() - t0:.1f} s wall; wrote {escape(str(out_dir))}/")
+    raise typer.Exit(EXIT_OK if s.get("stable") else EXIT_FLIGHT_FAILED)
 
 
 def main() -> None:

@@ -127,7 +127,12 @@ def summarize(r: SimResult) -> dict[str, Any]:
     if m.phases == "full" and len(t):
         lp = m.landing
         landing_error = float(math.hypot(L[-1, c["load_x_m"]] - lp.x_m, L[-1, c["load_y_m"]] - lp.y_m))
-    finite = bool(np.all(np.isfinite(L)))
+    # columns a companion flying a real autopilot cannot know (moments, tension, true mass) may be
+    # NaN; everything else must be finite
+    unknowable = {c["tau_x_n_m"], c["tau_y_n_m"], c["tau_z_n_m"], c["tension_n"], c["mass_true_kg"],
+                  c["e_r_x"], c["e_r_y"], c["e_r_z"]}
+    known = [i for i in range(L.shape[1]) if i not in unknowable]
+    finite = bool(np.all(np.isfinite(L[:, known])))
     max_err = float(np.max(e_p)) if len(t) else math.inf
     max_psi_q = float(np.max(L[:, c["psi_q"]]))
     stable = (r.status == "completed" and finite and max_err < m.sim.stable_max_load_err_m
@@ -158,7 +163,7 @@ def summarize(r: SimResult) -> dict[str, Any]:
         "max_psi_q": max_psi_q,
         "max_psi_r": float(np.max(L[:, c["psi_r"]])),
         "peak_thrust_n": float(np.max(np.abs(L[:, c["thrust_n"]]))),
-        "peak_moment_n_m": float(np.max(np.abs(tau))),
+        "peak_moment_n_m": float(np.nanmax(np.abs(tau))) if np.any(np.isfinite(tau)) else None,
         "min_load_z_m": float(np.min(L[:, c["load_z_m"]])),
     }
 

@@ -70,6 +70,10 @@ REQUESTABLE = set(DEFAULT_RATES_HZ) | {mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION}
 LOCKSTEP_BUNDLE = (mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
                    mavlink.MAVLINK_MSG_ID_ODOMETRY)
 
+#: what lockstep sends once per wall second while no client drives the clock
+IDLE_STREAMS = (mavlink.MAVLINK_MSG_ID_SYS_STATUS, mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+                mavlink.MAVLINK_MSG_ID_HOME_POSITION, mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT)
+
 SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
            | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
            | mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
@@ -529,7 +533,10 @@ class PlantServer:
     def _on_command(self, lk, addr, msg) -> None:
         M = mavlink
         cmd = msg.command
-        p = [msg.param1, msg.param2, msg.param3, msg.param4]
+        # unused parameters may be NaN (MAVSDK sends NaN for them): read those as 0, except
+        # where NaN means "default" (DO_GRIPPER's amount)
+        raw = [msg.param1, msg.param2, msg.param3, msg.param4]
+        p = [x if math.isfinite(x) else 0.0 for x in raw]
         ok_, denied, unsupported = M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_DENIED, M.MAV_RESULT_UNSUPPORTED
         if cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
             if p[0] not in (0.0, 1.0):
@@ -539,7 +546,7 @@ class PlantServer:
             self._ack(lk, addr, msg, ok_ if ok else denied)
             self.event(why, M.MAV_SEVERITY_INFO if ok else M.MAV_SEVERITY_WARNING)
         elif cmd == M.MAV_CMD_DO_SET_MODE:
-            if not int(p[0]) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or not all(map(math.isfinite, p[1:3])):
+            if not int(p[0]) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
                 self._ack(lk, addr, msg, denied)
                 return
             mode = ap.custom_mode(int(p[1]), int(p[2]))
@@ -558,13 +565,13 @@ class PlantServer:
                 self._ack(lk, addr, msg, denied)
                 self.statustext(M.MAV_SEVERITY_WARNING, "gripper: only release is supported")
                 return
-            amount = p[2] if math.isfinite(p[2]) and p[2] > 0.0 else None
+            amount = raw[2] if math.isfinite(raw[2]) and raw[2] > 0.0 else None
             self.st, ok, why = ap.release(self.st, self.c, amount)
             self._ack(lk, addr, msg, ok_ if ok else denied)
             self.event(why)
         elif cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
-            mid = int(p[0]) if math.isfinite(p[0]) else -1
-            if mid not in DEFAULT_RATES_HZ or not math.isfinite(p[1]) or p[1] < -1:
+            mid = int(p[0]) if math.isfinite(raw[0]) else -1
+            if mid not in DEFAULT_RATES_HZ or not math.isfinite(raw[1]) or p[1] < -1:
                 self._ack(lk, addr, msg, unsupported if mid not in DEFAULT_RATES_HZ else denied)
                 return
             if p[1] == 0:
@@ -579,7 +586,7 @@ class PlantServer:
             self.next_due[mid] = self.st.t_us
             self._ack(lk, addr, msg, ok_)
         elif cmd == M.MAV_CMD_REQUEST_MESSAGE:
-            mid = int(p[0]) if math.isfinite(p[0]) else -1
+            mid = int(p[0]) if math.isfinite(raw[0]) else -1
             if mid not in REQUESTABLE:
                 self._ack(lk, addr, msg, unsupported)
                 return
@@ -716,7 +723,9 @@ class PlantServer:
             if now - self._last_wall_beat >= 1.0:
                 self._last_wall_beat = now
                 self.send_stream(mavlink.MAVLINK_MSG_ID_HEARTBEAT)
-                if now - self._last_setpoint_wall >= 1.0:
+                if now - self._last_setpoint_wall >= 1.0:  # idle: what a client needs to start
+                    for mid in IDLE_STREAMS:
+                        self.send_stream(mid)
                     self._send_bundle()
             self._housekeeping()
 

@@ -1,0 +1,504 @@
+"""The companion process: flies a mission against a MAVLink autopilot.
+
+State machine (``Companion.phase``)::
+
+    connecting -> idle -(mission + start)-> starting -> flying -> landing -> idle | done
+                      any flying phase -(abort)-> landing (hold, then land)   -(land)-> landing
+    link-lost: no heartbeat for 3 s — stop commanding, report; back when heartbeats return
+
+Time comes from the autopilot's stamps (``time_boot_ms`` / ``time_usec`` of the state it
+reports), never from the companion's clock: the control law runs once per load report whose
+stamp advanced by at least 0.9 control periods, with the measured dt. In ``starting`` the
+setpoint for the vehicle at rest is streamed (the law is evaluated but its state is not
+advanced) while the vehicle is armed and switched to offboard; the flight's t = 0 is the first
+state after the offboard switch was acknowledged. While a command waits for its
+acknowledgement the next setpoint is held back (at most 0.2 s), which makes lockstep flights
+deterministic.
+
+The mission's mass events become payload releases: when an event's trigger holds the companion
+sends MAV_CMD_DO_GRIPPER (release, param3 = the amount in kg); a positive change cannot be flown.
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+import signal
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from companion.controller import Measurement, companion_init, companion_step
+from companion.mavlink_link import M, MavlinkLink
+from companion.profiles import PROFILES, Profile
+from longline import kernel as K
+from longline import vec as v
+from mission.schema import Mission
+
+HEARTBEAT_LOSS_S = 3.0
+ACK_HOLD_S = 0.2
+ABORT_HOLD_S = 2.0
+
+
+class RequestError(ValueError):
+    """A command or mission the companion refuses; the message says why."""
+
+
+@dataclass
+class Request:
+    kind: str  # "mission" | "cmd"
+    payload: Any
+    done: Any = field(default_factory=lambda: queue.Queue(maxsize=1))  # receives (ok, message)
+
+
+def mission_for_mavlink(m: Mission) -> None:
+    """Refuse what a MAVLink flight cannot do (raises ``RequestError`` naming the field)."""
+    for i, ev in enumerate(m.events):
+        if ev.mass_change_kg >= 0.0:
+            raise RequestError(f"events.{i}.mass_change_kg: only releases (negative changes) can be "
+                               "flown over MAVLink (MAV_CMD_DO_GRIPPER)")
+
+
+class Companion:
+    def __init__(self, link: MavlinkLink, vehicle: str, profile: str = "longline",
+                 rate_hz: float | None = None, out_dir: Path | None = None,
+                 bus: Any = None, exit_when_done: bool = False,
+                 log: Callable[[str], None] | None = None):
+        self.link = link
+        self.vehicle = vehicle
+        self.profile: Profile = PROFILES[profile]
+        self.rate_hz = rate_hz
+        self.out_dir = out_dir
+        self.bus = bus
+        self.exit_when_done = exit_when_done
+        self.log = log or (lambda s: print(s, flush=True))
+        self.requests: queue.Queue[Request] = queue.Queue()
+        self.phase = "connecting"
+        self.mission: Mission | None = None
+        self.setup = None  # longline.sim.Setup of the mission (the compiled law's constants)
+        self.max_thrust_n: float | None = None
+        self.cst = None
+        self.t0_us: int | None = None
+        self.t_ctrl_us = -1
+        self.rows: list[list[float]] = []
+        self.fired: list[bool] = []
+        self.in8_since_us: int | None = None
+        self.location = 0
+        self.status = "idle"
+        self.result: dict | None = None
+        self.landing_cmd_sent = False
+        self.abort_land_at: float | None = None
+        self._stop = False
+        self.autostart = False  # start the mission as soon as the autopilot is ready
+        self._last_hb_sent = 0.0
+        self._last_state_pub_us = -10**12
+        self._offboard_ack = False
+        self._link_lost = False
+        self._wall0 = time.perf_counter()
+        self.deadline_misses = 0
+        self.ctrl_periods = 0
+
+    # ---------------------------------------------------------------- requests (any thread)
+    def submit(self, kind: str, payload: Any, timeout: float = 5.0) -> tuple[bool, str]:
+        """Hand a request to the control loop and wait for its answer (thread-safe)."""
+        r = Request(kind, payload)
+        self.requests.put(r)
+        try:
+            return r.done.get(timeout=timeout)
+        except queue.Empty:
+            return False, "companion busy: no answer within the timeout"
+
+    def _serve_requests(self) -> None:
+        while True:
+            try:
+                r = self.requests.get_nowait()
+            except queue.Empty:
+                return
+            try:
+                msg = self._apply(r)
+                r.done.put((True, msg))
+            except RequestError as e:
+                r.done.put((False, str(e)))
+            except Exception as e:  # noqa: BLE001 - a request must never stop the flight
+                r.done.put((False, f"internal error: {type(e).__name__}: {e}"))
+
+    def _apply(self, r: Request) -> str:
+        if r.kind == "mission":
+            if self.phase in ("starting", "flying", "landing"):
+                raise RequestError(f"mission refused: the vehicle is {self.phase}; a mission cannot be "
+                                   "replaced in flight")
+            m = r.payload
+            mission_for_mavlink(m)
+            from longline.sim import build
+
+            self.setup = build(m)
+            self.mission = m
+            self.event("mission", f"mission {m.name!r} accepted")
+            return f"mission {m.name!r} accepted"
+        cmd, args = r.payload
+        if cmd == "status":
+            return self.status_text()
+        if cmd == "start":
+            if self.mission is None:
+                raise RequestError("start refused: no mission uploaded")
+            if self.phase == "connecting":
+                raise RequestError("start refused: autopilot not connected")
+            if self.phase == "link-lost":
+                raise RequestError("start refused: autopilot link lost")
+            if self.phase != "idle":
+                raise RequestError(f"start refused: already {self.phase}")
+            if not self.link.view.sensors_ok:
+                raise RequestError("start refused: autopilot not healthy (pre-arm check)")
+            if self.max_thrust_n is None:
+                raise RequestError(f"start refused: {self.profile.thrust_param} not read yet")
+            self._begin_start()
+            return "start accepted"
+        if cmd == "release-load":
+            if self.phase != "flying":
+                raise RequestError(f"release-load refused: the vehicle is {self.phase}, not flying")
+            amount = args.get("amount_kg")
+            if amount is not None and not (isinstance(amount, (int, float)) and math.isfinite(amount)
+                                           and amount > 0):
+                raise RequestError("release-load refused: amount_kg must be a positive number")
+            self._release(float(amount) if amount is not None else 0.0, "command")
+            return "release-load accepted"
+        if cmd == "abort":
+            if self.phase not in ("starting", "flying"):
+                raise RequestError(f"abort refused: the vehicle is {self.phase}")
+            self._abort("abort command")
+            return "abort accepted: hold, then land"
+        if cmd == "land":
+            if self.phase not in ("starting", "flying", "landing"):
+                raise RequestError(f"land refused: the vehicle is {self.phase}")
+            self._land("land command")
+            return "land accepted"
+        raise RequestError(f"unknown command {cmd!r}: use start, release-load, abort, land, status")
+
+    def status_text(self) -> str:
+        return (f"phase={self.phase} mission={self.mission.name if self.mission else None} "
+                f"location={self.location} armed={self.link.view.armed}")
+
+    # ---------------------------------------------------------------- events / telemetry
+    def event(self, kind: str, text: str) -> None:
+        self.log(f"[companion {self._t_s():.3f}s] {text}")
+        if self.bus is not None:
+            self.bus.publish_event({"kind": kind, "text": text, "phase": self.phase,
+                                    "t_us": self._stamp_us()})
+
+    def _stamp_us(self) -> int:
+        return max(self.link.view.load_t_us, self.link.view.att_t_us, 0)
+
+    def _t_s(self) -> float:
+        return 0.0 if self.t0_us is None else (self._stamp_us() - self.t0_us) / 1e6
+
+    # ---------------------------------------------------------------- phases
+    def _begin_start(self) -> None:
+        self.phase = "starting"
+        self._offboard_ack = False
+        self.cst = None
+        self.t0_us = None
+        self.rows = []
+        self.fired = [False] * len(self.mission.events)
+        self.in8_since_us = None
+        self.landing_cmd_sent = False
+        self.abort_land_at = None
+        self.status = "flying"
+        self.event("phase", "starting: streaming setpoints, arming")
+
+    def _land(self, why: str) -> None:
+        if self.profile.land_mode is None:
+            self.link.command(M.MAV_CMD_NAV_LAND)
+        else:
+            self.link.command(M.MAV_CMD_DO_SET_MODE, 1, *self.profile.land_mode)
+        self.landing_cmd_sent = True
+        self.phase = "landing"
+        self.event("phase", f"landing ({why})")
+
+    def _abort(self, why: str) -> None:
+        self.link.command(M.MAV_CMD_DO_SET_MODE, 1, *self.profile.hold_mode)
+        self.phase = "landing"
+        self.status = "aborted"
+        self.abort_land_at = time.monotonic() + ABORT_HOLD_S
+        self.event("phase", f"{why}: hold, then land")
+
+    def _release(self, amount_kg: float, why: str) -> None:
+        self.link.command(M.MAV_CMD_DO_GRIPPER, 1, M.GRIPPER_ACTION_RELEASE, amount_kg)
+        self.event("release", f"release-load {amount_kg:.3f} kg ({why})" if amount_kg else
+                   f"release-load (configured amount) ({why})")
+
+    def request_stop(self, *_: Any) -> None:
+        self._stop = True
+
+    # ---------------------------------------------------------------- the loop
+    def run(self) -> dict | None:
+        old = {s: signal.signal(s, self.request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            while not self._stop:
+                self.link.poll(0.01)
+                self._serve_requests()
+                self._tick()
+                if self.phase == "done":
+                    break
+            if self._stop and self.phase in ("starting", "flying"):
+                self._abort("stopped (signal)")
+                t_end = time.monotonic() + 1.0
+                while time.monotonic() < t_end:  # let the commands go out and be acknowledged
+                    self.link.poll(0.05)
+                    if self.abort_land_at is not None and time.monotonic() >= self.abort_land_at:
+                        break
+                self._land("stopped (signal)")
+                self.link.poll(0.2)
+        finally:
+            for s, h in old.items():
+                signal.signal(s, h)
+            self._finish_outputs()
+        return self.result
+
+    def _tick(self) -> None:
+        view, now = self.link.view, time.monotonic()
+        if now - self._last_hb_sent >= 1.0:
+            self.link.heartbeat()
+            self._last_hb_sent = now
+        hb_age = now - view.heartbeat_wall
+        if self.phase == "connecting":
+            if view.heartbeat_wall > 0:
+                self._connected()
+            return
+        if hb_age > HEARTBEAT_LOSS_S:
+            if not self._link_lost:
+                self._link_lost = True
+                self._phase_before_loss = self.phase
+                self.phase = "link-lost"
+                self.event("error", f"autopilot heartbeat lost for {hb_age:.1f} s: not commanding")
+            return
+        if self._link_lost:
+            self._link_lost = False
+            self.phase = "idle" if not view.armed else "landing"
+            self.event("link", f"autopilot heartbeat back: vehicle {'armed' if view.armed else 'disarmed'}, "
+                               f"mode {view.custom_mode:#x}; not resuming the mission")
+        if self.max_thrust_n is None and self.profile.thrust_param in view.params and self.setup is not None:
+            self._thrust_scale()
+        if (self.autostart and self.phase == "idle" and self.mission is not None and view.sensors_ok
+                and self.max_thrust_n is not None):
+            self.autostart = False
+            self._begin_start()
+        if self.phase in ("starting", "flying"):
+            self._control()
+        if self.phase == "landing":
+            if self.abort_land_at is not None and now >= self.abort_land_at and not self.landing_cmd_sent:
+                self._land("after hold")
+            if not view.armed and self.landing_cmd_sent and self._stamp_us() > 0:
+                self.event("phase", "landed and disarmed")
+                self._complete()
+        self._publish_state()
+
+    def _connected(self) -> None:
+        self.phase = "idle"
+        rate = self.rate_hz or (self.mission.companion.rate_hz if self.mission else 250.0)
+        for mid in (M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+                    M.MAVLINK_MSG_ID_ODOMETRY):
+            self.link.set_interval(mid, rate)
+        self.link.set_interval(M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT, 50.0)
+        self.link.request_param(self.profile.thrust_param)
+        for name, _, _ in self.profile.required_params:
+            self.link.request_param(name)
+        self.event("link", f"autopilot connected on {self.link.url}")
+
+    def _thrust_scale(self) -> None:
+        m = self.mission.companion.model
+        try:
+            self.max_thrust_n = self.profile.max_thrust_n(self.link.view.params[self.profile.thrust_param],
+                                                          m.quad_mass_kg, m.gravity_m_s2)
+        except ValueError as e:
+            self.event("error", str(e))
+
+    # ---------------------------------------------------------------- control
+    def _measure(self) -> Measurement | None:
+        view = self.link.view
+        if None in (view.p_l, view.p_q, view.quat):
+            return None
+        d = v.sub(view.p_q, view.p_l)
+        n = v.norm(d)
+        if n < 1e-6:
+            return None
+        q = v.scale(1.0 / n, d)
+        qdot = v.proj_perp(q, v.scale(1.0 / n, v.sub(view.v_q, view.v_l)))
+        return Measurement(view.p_l, view.v_l, q, v.cross(q, qdot), view.quat)
+
+    def _commands_pending(self) -> bool:
+        now = time.monotonic()
+        return any(pc.result is None and now - pc.sent_wall < ACK_HOLD_S for pc in self.link.pending.values())
+
+    def _control(self) -> None:
+        link, view = self.link, self.link.view
+        if not link.new_load or self._commands_pending():
+            return
+        t_us = view.load_t_us
+        su = self.setup
+        period_us = su.dt_s * su.ratio * 1e6
+        if self.t_ctrl_us >= 0 and t_us - self.t_ctrl_us < 0.9 * period_us:
+            link.new_load = False
+            return
+        meas = self._measure()
+        if meas is None:
+            return
+        link.new_load = False
+        dt_c = su.dt_s * su.ratio
+        if self.phase == "starting":
+            self._starting_step(meas, t_us, dt_c)
+            return
+        dt = (t_us - self.t_ctrl_us) / 1e6 if self.cst is not None else dt_c
+        if self.cst is None:
+            self.t0_us = t_us
+            self.cst = companion_init(meas, su.m_hat0, su.cc)
+            self.event("phase", "flying: offboard engaged, mission clock started")
+        else:
+            self.ctrl_periods += 1
+            if dt > 1.5 * dt_c:
+                self.deadline_misses += 1
+        self.t_ctrl_us = t_us
+        self.cst, sp, dg = companion_step(self.cst, meas, dt, su.cc)
+        self._send(t_us, sp)
+        self._log_row(t_us, meas, sp, dg)
+        self._mission_logic(t_us, meas, dg)
+
+    def _starting_step(self, meas: Measurement, t_us: int, dt_c: float) -> None:
+        """Stream the at-rest setpoint; arm; switch to offboard once armed."""
+        su, view = self.setup, self.link.view
+        st0 = companion_init(meas, su.m_hat0, su.cc)
+        _, sp, _ = companion_step(st0, meas, dt_c, su.cc)
+        self.t_ctrl_us = t_us
+        self._send(t_us, sp)
+        pend = self.link.pending
+        if not view.armed:
+            pc = pend.get(M.MAV_CMD_COMPONENT_ARM_DISARM)
+            if pc is None or pc.result not in (None, M.MAV_RESULT_ACCEPTED):
+                if pc is not None and pc.result is not None:
+                    self.event("error", f"arming refused (MAV_RESULT {pc.result}); retrying")
+                self.link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+            return
+        pc = pend.get(M.MAV_CMD_DO_SET_MODE)
+        if pc is None or (pc.result is not None and pc.result != M.MAV_RESULT_ACCEPTED):
+            self.link.command(M.MAV_CMD_DO_SET_MODE, 1 | 128, *self.profile.offboard_mode)
+        elif pc.result == M.MAV_RESULT_ACCEPTED:
+            self.phase = "flying"  # the next state is the flight's t = 0
+
+    def _send(self, t_us: int, sp: Any) -> None:
+        thrust01 = min(1.0, max(0.0, sp.thrust_n / self.max_thrust_n))
+        self.link.send_setpoint(t_us // 1000, sp.quat_d, sp.w_qd, thrust01)
+
+    def _mission_logic(self, t_us: int, meas: Measurement, dg: Any) -> None:
+        m, su = self.mission, self.setup
+        tc = su.cc.traj
+        along = v.dot(v.sub(meas.p_l, tc.start), tc.t)
+        t_s = (t_us - self.t0_us) / 1e6
+        for i, ev in enumerate(m.events):
+            if not self.fired[i]:
+                x = t_s if ev.at_time_s is not None else along
+                if x >= (ev.at_time_s if ev.at_time_s is not None else ev.at_load_along_m):
+                    self.fired[i] = True
+                    self._release(-ev.mass_change_kg, f"mission event {i}")
+        loc = dg.ref.loc
+        if loc != self.location:
+            self.event("location", f"location {self.location} -> {loc}")
+            self.location = loc
+        if m.phases == "full" and loc == 8:
+            if self.in8_since_us is None:
+                self.in8_since_us = t_us
+            if (t_us - self.in8_since_us) / 1e6 > m.sim.hold_after_touchdown_s:
+                self.status = "completed"
+                self._land("mission complete")
+        elif m.phases == "transit" and along >= m.betas.transit_end_m:
+            self.status = "completed"
+            self._land("transit complete")
+        if t_s >= m.sim.max_duration_s and self.phase == "flying":
+            self.status = "timeout"
+            self._land("max_duration_s reached")
+
+    # ---------------------------------------------------------------- logging
+    def _log_row(self, t_us: int, meas: Measurement, sp: Any, dg: Any) -> None:
+        view = self.link.view
+        row = [math.nan] * K.NCOL
+        C = K
+        row[C.C_T] = (t_us - self.t0_us) / 1e6
+        row[C.C_LOC] = dg.ref.loc
+        for col, x in ((C.C_PL, meas.p_l), (C.C_VL, meas.v_l), (C.C_PQ, view.p_q), (C.C_VQ, view.v_q),
+                       (C.C_REF, dg.ref.p), (C.C_VREF, dg.ref.v), (C.C_AREF, dg.ref.a), (C.C_Q, meas.q),
+                       (C.C_QD, dg.q_d), (C.C_ATT, meas.quat), (C.C_ATTD, sp.quat_d), (C.C_W, view.w_body),
+                       (C.C_WD, sp.w_qd)):
+            row[col:col + len(x)] = list(x)
+        r = v.quat_to_mat(meas.quat)
+        r_d = v.quat_to_mat(sp.quat_d)
+        row[C.C_ER:C.C_ER + 3] = list(v.vee_skew_part(v.mat_t_mul(r_d, r)))
+        dq = v.sub(meas.q, dg.q_d)
+        row[C.C_PSIQ] = 0.5 * v.dot(dq, dq)
+        row[C.C_PSIR] = 0.5 * v.mat_frob2(v.mat_sub(r, r_d))
+        row[C.C_F] = sp.thrust_n
+        row[C.C_MT] = view.load_mass_true_kg
+        row[C.C_MH] = dg.m_hat
+        row[C.C_TEN] = view.tension_n
+        row[C.C_EP] = v.norm(v.sub(meas.p_l, dg.ref.p))
+        self.rows.append(row)
+
+    def _complete(self) -> None:
+        self.result = self._summary()
+        self.phase = "done" if self.exit_when_done else "idle"
+        self.event("phase", f"flight finished: {self.result.get('status') if self.result else None}")
+
+    def _summary(self) -> dict | None:
+        if not self.rows or self.mission is None:
+            return None
+        from longline.sim import SimResult, summarize
+
+        log = np.array(self.rows, dtype=float)
+        mt = log[:, K.C_MT]
+        changes = [k for k in range(len(mt) - 1) if math.isfinite(mt[k]) and math.isfinite(mt[k + 1])
+                   and mt[k + 1] != mt[k]]
+        r = SimResult(self.mission, log, self.status if self.status != "flying" else "completed",
+                      tuple(changes), time.perf_counter() - self._wall0)
+        s = summarize(r)
+        s["harness"] = "mavlink"
+        s["deadline_misses"] = self.deadline_misses
+        s["control_periods"] = self.ctrl_periods
+        self._log_array = log
+        self._sim_result = r
+        return s
+
+    def _finish_outputs(self) -> None:
+        if self.result is None and self.rows:
+            self.result = self._summary()
+        if self.out_dir is None or self.result is None:
+            return
+        import json
+
+        out = self.out_dir
+        out.mkdir(parents=True, exist_ok=True)
+        from longline.sim import write_log_csv
+        from longline.plots import figure5
+
+        write_log_csv(self._sim_result, out / "log.csv")
+        (out / "summary.json").write_text(json.dumps(self.result, indent=2) + "\n")
+        figure5([(self.mission.name, self._log_array)], out / "plots.png", title=f"{self.mission.name} (MAVLink)")
+
+    def _publish_state(self) -> None:
+        if self.bus is None:
+            return
+        t = self._stamp_us()
+        if t - self._last_state_pub_us < self.bus.state_period_us:
+            return
+        self._last_state_pub_us = t
+        row = self.rows[-1] if self.rows and self.phase == "flying" else None
+        view = self.link.view
+        state = {"phase": self.phase, "armed": view.armed, "custom_mode": view.custom_mode,
+                 "location": self.location, "mission": self.mission.name if self.mission else None}
+        if row is not None:
+            c = {n: i for i, n in enumerate(K.COLUMNS)}
+            for key in ("t_s", "load_x_m", "load_y_m", "load_z_m", "load_vx_m_s", "load_vy_m_s", "load_vz_m_s",
+                        "quad_x_m", "quad_y_m", "quad_z_m", "q_x", "q_y", "q_z", "qd_x", "qd_y", "qd_z",
+                        "mass_est_kg", "mass_true_kg", "thrust_n", "psi_q", "psi_r", "load_pos_err_m"):
+                x = row[c[key]]
+                state[key] = x if math.isfinite(x) else None
+        self.bus.publish_state(state, t)

@@ -1,0 +1,222 @@
+"""The companion's MAVLink link to its autopilot (pymavlink, MAVLink 2): a thin adapter.
+
+It keeps the latest vehicle state decoded from the autopilot's telemetry, converted from the
+wire's NED/FRD to the core's frames by ``longline.frames``, sends attitude setpoints and
+commands, and tracks command acknowledgements without blocking (the control loop must keep
+streaming setpoints while a command is in flight).
+
+URLs as MAVSDK writes them: ``udpin://HOST:PORT`` (listen), ``udpout://HOST:PORT`` (send to),
+``tcpout://HOST:PORT``, ``serial:///dev/ttyUSB0:57600``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+from longline import frames  # noqa: E402
+
+M = mavutil.mavlink
+COMPANION_SYSID = 1
+COMPANION_COMPID = M.MAV_COMP_ID_ONBOARD_COMPUTER
+LOAD_TRACKER_COMPID = M.MAV_COMP_ID_PERIPHERAL
+
+
+class LinkUrlError(ValueError):
+    pass
+
+
+def pymavlink_device(url: str) -> tuple[str, dict[str, Any]]:
+    """Translate a MAVSDK-style URL into pymavlink's ``mavlink_connection`` arguments."""
+    u = url.strip()
+    for scheme, pm in (("udpin://", "udpin:"), ("udpout://", "udpout:"), ("tcpout://", "tcp:"),
+                       ("tcpin://", "tcpin:")):
+        if u.startswith(scheme):
+            rest = u[len(scheme):]
+            host, sep, port = rest.rpartition(":")
+            if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+                raise LinkUrlError(f"--mavlink {url!r}: expected {scheme}HOST:PORT")
+            return f"{pm}{host}:{port}", {}
+    if u.startswith("serial://"):
+        dev, sep, baud = u[len("serial://"):].rpartition(":")
+        if not sep or not dev or not baud.isdigit():
+            raise LinkUrlError(f"--mavlink {url!r}: expected serial:///dev/DEVICE:BAUD")
+        return dev, {"baud": int(baud)}
+    raise LinkUrlError(f"--mavlink {url!r}: use udpin://, udpout://, tcpout:// or serial://")
+
+
+@dataclass
+class VehicleView:
+    """Latest decoded autopilot state, core frames (world z up, body FLU)."""
+
+    heartbeat_wall: float = 0.0
+    armed: bool = False
+    custom_mode: int = 0
+    system_status: int = 0
+    sensors_ok: bool = False
+    quat: tuple | None = None  # body -> world
+    w_body: tuple | None = None
+    att_t_us: int = -1
+    p_q: tuple | None = None
+    v_q: tuple | None = None
+    pos_t_us: int = -1
+    p_l: tuple | None = None
+    v_l: tuple | None = None
+    load_t_us: int = -1
+    load_mass_true_kg: float = math.nan  # NAMED_VALUE_FLOAT LOAD_KG (SITL plant only)
+    tension_n: float = math.nan
+    landed_state: int = 0
+    params: dict[str, float] = field(default_factory=dict)
+    statustexts: list[tuple[int, str]] = field(default_factory=list)
+
+
+@dataclass
+class PendingCommand:
+    command: int
+    params: tuple
+    sent_wall: float
+    tries: int = 1
+    result: int | None = None  # MAV_RESULT once acknowledged
+
+
+class MavlinkLink:
+    def __init__(self, url: str, target_system: int = 1, load_source: str = "odometry",
+                 payload_sysid: int = 2, payload_compid: int = 35):
+        device, kw = pymavlink_device(url)
+        self.url = url
+        self.conn = mavutil.mavlink_connection(device, source_system=COMPANION_SYSID,
+                                               source_component=COMPANION_COMPID, autoreconnect=True, **kw)
+        self.target_system = target_system
+        self.load_source = load_source
+        self.payload = (payload_sysid, payload_compid)
+        self.view = VehicleView()
+        self.pending: dict[int, PendingCommand] = {}
+        self.rx_bad = 0
+        self.new_load = False  # a load report arrived since the last take_load_flag()
+
+    # ------------------------------------------------------------------ receive
+    def poll(self, timeout: float) -> list[Any]:
+        """Receive what is there (waiting up to ``timeout`` s for the first frame)."""
+        out = []
+        msg = self.conn.recv_match(blocking=True, timeout=max(0.0, timeout))
+        while msg is not None:
+            out.append(msg)
+            self._digest(msg)
+            msg = self.conn.recv_match(blocking=False)
+        self._retry_commands()
+        return out
+
+    def _digest(self, msg: Any) -> None:
+        t = msg.get_type()
+        if t == "BAD_DATA":
+            self.rx_bad += 1
+            return
+        sysid, compid = msg.get_srcSystem(), msg.get_srcComponent()
+        v = self.view
+        if sysid == self.target_system and compid == M.MAV_COMP_ID_AUTOPILOT1:
+            if t == "HEARTBEAT":
+                v.heartbeat_wall = time.monotonic()
+                v.armed = bool(msg.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+                v.custom_mode = msg.custom_mode
+                v.system_status = msg.system_status
+            elif t == "SYS_STATUS":
+                v.sensors_ok = bool(msg.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK)
+            elif t == "ATTITUDE_QUATERNION":
+                v.quat = frames.quat_world_flu_from_ned_frd((msg.q1, msg.q2, msg.q3, msg.q4))
+                v.w_body = frames.flu_from_frd((msg.rollspeed, msg.pitchspeed, msg.yawspeed))
+                v.att_t_us = msg.time_boot_ms * 1000
+            elif t == "LOCAL_POSITION_NED":
+                v.p_q = frames.world_from_ned((msg.x, msg.y, msg.z))
+                v.v_q = frames.world_from_ned((msg.vx, msg.vy, msg.vz))
+                v.pos_t_us = msg.time_boot_ms * 1000
+            elif t == "EXTENDED_SYS_STATE":
+                v.landed_state = msg.landed_state
+            elif t == "COMMAND_ACK":
+                pc = self.pending.get(msg.command)
+                if pc is not None and msg.result != M.MAV_RESULT_IN_PROGRESS:
+                    pc.result = msg.result
+            elif t == "PARAM_VALUE":
+                pid = msg.param_id.decode() if isinstance(msg.param_id, bytes) else msg.param_id
+                v.params[pid.rstrip("\x00")] = float(msg.param_value)
+            elif t == "STATUSTEXT":
+                text = msg.text.decode(errors="replace") if isinstance(msg.text, bytes) else msg.text
+                v.statustexts.append((msg.severity, text.rstrip("\x00")))
+        elif sysid == self.target_system and compid == LOAD_TRACKER_COMPID:
+            if t == "ODOMETRY" and self.load_source == "odometry":
+                if msg.frame_id == M.MAV_FRAME_LOCAL_NED and all(
+                        math.isfinite(x) for x in (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)):
+                    v.p_l = frames.world_from_ned((msg.x, msg.y, msg.z))
+                    v.v_l = frames.world_from_ned((msg.vx, msg.vy, msg.vz))
+                    v.load_t_us = msg.time_usec
+                    self.new_load = True
+            elif t == "NAMED_VALUE_FLOAT":
+                name = msg.name.decode() if isinstance(msg.name, bytes) else msg.name
+                name = name.rstrip("\x00")
+                if name == "LOAD_KG":
+                    v.load_mass_true_kg = float(msg.value)
+                elif name == "TENSION_N":
+                    v.tension_n = float(msg.value)
+        elif (sysid, compid) == self.payload and t == "GLOBAL_POSITION_INT" and self.load_source == "payload":
+            self._payload_report(msg)
+
+    def _payload_report(self, msg: Any) -> None:
+        """ArduPilot's SITL slung payload: its own MAVLink system, GLOBAL_POSITION_INT ~10 Hz."""
+        origin = self.view.params.get("_origin")
+        if origin is None:
+            return
+        lat0, lon0, alt0 = origin
+        p_ned = frames.ned_from_geodetic(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0, lat0, lon0, alt0)
+        self.view.p_l = frames.world_from_ned(p_ned)
+        self.view.v_l = frames.world_from_ned((msg.vx / 100.0, msg.vy / 100.0, msg.vz / 100.0))
+        self.view.load_t_us = msg.time_boot_ms * 1000
+        self.new_load = True
+
+    # ------------------------------------------------------------------ send
+    def heartbeat(self) -> None:
+        self.conn.mav.heartbeat_send(M.MAV_TYPE_ONBOARD_CONTROLLER, M.MAV_AUTOPILOT_INVALID, 0, 0,
+                                     M.MAV_STATE_ACTIVE)
+
+    def send_setpoint(self, t_ms: int, quat_world_flu: tuple, w_body_flu: tuple, thrust01: float) -> None:
+        q = frames.quat_ned_frd_from_world_flu(quat_world_flu)
+        w = frames.frd_from_flu(w_body_flu)
+        self.conn.mav.set_attitude_target_send(int(t_ms), self.target_system, M.MAV_COMP_ID_AUTOPILOT1, 0,
+                                               list(q), w[0], w[1], w[2], thrust01)
+
+    def command(self, command: int, *params: float) -> PendingCommand:
+        """Send COMMAND_LONG; the returned record gets ``result`` when the ack arrives."""
+        p = tuple(float(x) for x in params) + (0.0,) * (7 - len(params))
+        self.conn.mav.command_long_send(self.target_system, M.MAV_COMP_ID_AUTOPILOT1, command, 0, *p)
+        pc = PendingCommand(command, p, time.monotonic())
+        self.pending[command] = pc
+        return pc
+
+    def _retry_commands(self) -> None:
+        now = time.monotonic()
+        for pc in list(self.pending.values()):
+            if pc.result is None and now - pc.sent_wall > 1.0 and pc.tries < 3:
+                self.conn.mav.command_long_send(self.target_system, M.MAV_COMP_ID_AUTOPILOT1, pc.command,
+                                                pc.tries, *pc.params)
+                pc.tries += 1
+                pc.sent_wall = now
+
+    def request_param(self, name: str) -> None:
+        self.conn.mav.param_request_read_send(self.target_system, M.MAV_COMP_ID_AUTOPILOT1, name.encode(), -1)
+
+    def set_param(self, name: str, value: float) -> None:
+        self.conn.mav.param_set_send(self.target_system, M.MAV_COMP_ID_AUTOPILOT1, name.encode(), float(value),
+                                     M.MAV_PARAM_TYPE_REAL32)
+
+    def set_interval(self, msg_id: int, rate_hz: float) -> PendingCommand:
+        return self.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate_hz)
+
+    def close(self) -> None:
+        try:
+            self.conn.close()
+        except Exception:  # noqa: BLE001
+            pass
