@@ -39,6 +39,11 @@ from longline import vec as v
 from mission.schema import Mission
 
 HEARTBEAT_LOSS_S = 3.0
+#: log columns published in every telemetry/state sample (None until flying)
+STATE_FIELDS = ("t_s", "load_x_m", "load_y_m", "load_z_m", "load_vx_m_s", "load_vy_m_s", "load_vz_m_s",
+                "quad_x_m", "quad_y_m", "quad_z_m", "ref_x_m", "ref_y_m", "ref_z_m", "q_x", "q_y", "q_z",
+                "qd_x", "qd_y", "qd_z", "mass_est_kg", "mass_true_kg", "thrust_n", "psi_q", "psi_r",
+                "load_pos_err_m")
 ACK_HOLD_S = 0.2
 ABORT_HOLD_S = 2.0
 
@@ -494,11 +499,8 @@ class Companion:
         view = self.link.view
         state = {"phase": self.phase, "armed": view.armed, "custom_mode": view.custom_mode,
                  "location": self.location, "mission": self.mission.name if self.mission else None}
-        if row is not None:
-            c = {n: i for i, n in enumerate(K.COLUMNS)}
-            for key in ("t_s", "load_x_m", "load_y_m", "load_z_m", "load_vx_m_s", "load_vy_m_s", "load_vz_m_s",
-                        "quad_x_m", "quad_y_m", "quad_z_m", "q_x", "q_y", "q_z", "qd_x", "qd_y", "qd_z",
-                        "mass_est_kg", "mass_true_kg", "thrust_n", "psi_q", "psi_r", "load_pos_err_m"):
-                x = row[c[key]]
-                state[key] = x if math.isfinite(x) else None
+        c = {n: i for i, n in enumerate(K.COLUMNS)}
+        for key in STATE_FIELDS:
+            x = row[c[key]] if row is not None else math.nan
+            state[key] = x if math.isfinite(x) else None
         self.bus.publish_state(state, t)

@@ -271,6 +271,118 @@ def fly(
     raise typer.Exit(EXIT_OK if s.get("stable") else EXIT_FLIGHT_FAILED)
 
 
+EXIT_NO_VEHICLE = 3
+mission_app = typer.Typer(no_args_is_help=True, help="Missions on a running companion (over Zenoh).")
+app.add_typer(mission_app, name="mission")
+
+
+def _zenoh_call(vehicle: str, what: str, payload: str, zenoh: Optional[str], zenoh_config: Optional[Path],
+                timeout_s: float) -> None:
+    from longline.ops import NoVehicle, request
+
+    zargs = _zenoh_args(zenoh, zenoh_config)
+    try:
+        rep = request(vehicle, what, payload, zargs["endpoint"], zargs["config_file"], timeout_s)
+    except NoVehicle as e:
+        err.print(f"[red]error:[/red] {escape(str(e))}")
+        raise typer.Exit(EXIT_NO_VEHICLE) from None
+    ok = bool(rep.get("ok"))
+    (out if ok else err).print(("ok: " if ok else "refused: ") + escape(str(rep.get("message"))))
+    raise typer.Exit(EXIT_OK if ok else EXIT_FLIGHT_FAILED)
+
+
+@mission_app.command("upload")
+def mission_upload(
+    mission: Annotated[Path, typer.Argument(help="mission file (.yaml, .yml, .json)")],
+    vehicle: Annotated[str, typer.Option(help="vehicle name")] = "vehicle1",
+    zenoh: ZenohEndpoint = None,
+    zenoh_config: ZenohConfig = None,
+    timeout_s: Annotated[float, typer.Option(min=0.1, max=600.0, help="wait this long for the companion")] = 10.0,
+) -> None:
+    """Upload a mission to a vehicle's companion. Exit 0 accepted, 1 refused, 2 bad file, 3 no companion."""
+    from companion.flight import RequestError, mission_for_mavlink
+
+    m = _load(mission)
+    try:
+        mission_for_mavlink(m)
+    except RequestError as e:
+        err.print(f"[red]error:[/red] {escape(str(e))}")
+        raise typer.Exit(EXIT_BAD_INPUT) from None
+    _zenoh_call(vehicle, "mission", m.model_dump_json(by_alias=True), zenoh, zenoh_config, timeout_s)
+
+
+class CmdName(str, Enum):
+    start = "start"
+    release_load = "release-load"
+    abort = "abort"
+    land = "land"
+    status = "status"
+
+
+@app.command()
+def cmd(
+    name: Annotated[CmdName, typer.Argument(help="start | release-load | abort | land | status")],
+    vehicle: Annotated[str, typer.Option(help="vehicle name")] = "vehicle1",
+    amount_kg: Annotated[Optional[float], typer.Option(min=0.0, help="release-load: mass to drop (default: the plant's configured amount)")] = None,
+    zenoh: ZenohEndpoint = None,
+    zenoh_config: ZenohConfig = None,
+    timeout_s: Annotated[float, typer.Option(min=0.1, max=600.0, help="wait this long for the companion")] = 10.0,
+) -> None:
+    """Send a command to a vehicle's companion. Exit 0 accepted, 1 refused, 3 no companion."""
+    if amount_kg is not None and name != CmdName.release_load:
+        err.print("[red]error:[/red] --amount-kg is for release-load only")
+        raise typer.Exit(EXIT_BAD_INPUT)
+    body = {"cmd": name.value} | ({"amount_kg": amount_kg} if amount_kg is not None else {})
+    _zenoh_call(vehicle, "cmd", json.dumps(body), zenoh, zenoh_config, timeout_s)
+
+
+@app.command()
+def monitor(
+    vehicle: Annotated[str, typer.Option(help="vehicle name")] = "vehicle1",
+    zenoh: ZenohEndpoint = None,
+    zenoh_config: ZenohConfig = None,
+    record: Annotated[Optional[Path], typer.Option(help="write every telemetry/state sample to this CSV")] = None,
+    duration_s: Annotated[Optional[float], typer.Option(min=0.0, help="stop after this many seconds")] = None,
+) -> None:
+    """Live view of a vehicle's telemetry and events (Ctrl-C to stop)."""
+    from rich.live import Live
+
+    from longline.ops import monitor as run_monitor
+
+    zargs = _zenoh_args(zenoh, zenoh_config)
+    latest: dict = {}
+    events: list[str] = []
+
+    def view() -> Table:
+        t = Table(title=f"longline/{vehicle}  ({len(events)} events)", min_width=60)
+        t.add_column("field")
+        t.add_column("value", justify="right")
+        for k, val in latest.items():
+            if k in ("schema", "vehicle"):
+                continue
+            t.add_row(k, f"{val:.4g}" if isinstance(val, float) else escape(str(val)))
+        for e in events[-5:]:
+            t.add_row("event", escape(e))
+        return t
+
+    with Live(view(), console=out, refresh_per_second=4, transient=False) as live:
+        def on_state(d: dict) -> None:
+            latest.clear()
+            latest.update(d)
+            live.update(view())
+
+        def on_event(d: dict) -> None:
+            events.append(str(d.get("text")))
+            live.update(view())
+
+        try:
+            n = run_monitor(vehicle, on_state, on_event, zargs["endpoint"], zargs["config_file"], duration_s, record)
+        except KeyboardInterrupt:
+            n = -1
+    if n >= 0:
+        err.print(f"{n} state samples" + (f", recorded to {escape(str(record))}" if record else ""))
+
+
 def main() -> None:
     app()
 

@@ -74,12 +74,25 @@ class Client:
     def __init__(self, plant: PlantProcess, speed: float = 1.0, compid: int = 190):
         self.plant = plant
         self.speed = speed
-        self.m = connect(plant.port, timeout=60.0, compid=compid)
+        self.m = self._connect(plant, compid)
         self.m.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
         self.dest = ("127.0.0.1", plant.port)
         self.latest: dict[str, Any] = {}
         self.texts: list[tuple[float, str]] = []
         self.clock: deque[tuple[float, float]] = deque(maxlen=400)  # (wall rx, sim s)
+
+    @staticmethod
+    def _connect(plant: PlantProcess, compid: int, timeout: float = 60.0) -> Any:
+        """``plant_helpers.connect`` that gives up at once (with the plant's log) if it died."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            assert plant.proc.poll() is None, \
+                f"plant exited with {plant.proc.returncode}:\n{plant.log_text()[-3000:]}"
+            try:
+                return connect(plant.port, timeout=2.0, compid=compid)
+            except TimeoutError:
+                continue
+        raise AssertionError(f"no heartbeat from the plant in {timeout} s:\n{plant.log_text()[-3000:]}")
 
     def close(self) -> None:
         self.m.close()
