@@ -6,7 +6,6 @@ import json
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -53,7 +52,7 @@ def plant_config_for(m: Mission) -> dict:
             "lockstep_period_ms": int(round(1000.0 / m.companion.rate_hz))}
 
 
-def fly(mission_path: Path, m: Mission, out: Path, realtime: bool, port: int, zenoh: list[str]) -> dict | None:
+def fly(mission_path: Path, m: Mission, out: Path, realtime: bool, port: int, vehicle: str) -> dict | None:
     """Plant and companion as separate processes on loopback; returns the companion's summary."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "plant-config.json").write_text(json.dumps(plant_config_for(m), indent=2) + "\n")
@@ -65,9 +64,9 @@ def fly(mission_path: Path, m: Mission, out: Path, realtime: bool, port: int, ze
                              env=env, stdout=open(out / "plant.log", "w"), stderr=subprocess.STDOUT)
     try:
         comp = subprocess.run([sys.executable, "-m", "longline", "companion", "--mavlink",
-                               f"udpout://127.0.0.1:{port}", "--vehicle", "fly", "--autopilot", "longline",
-                               "--mission", str(mission_path), "--start", "--exit-when-done", "--out", str(out),
-                               *zenoh], env=env)
+                               f"udpout://127.0.0.1:{port}", "--vehicle", vehicle, "--autopilot", "longline",
+                               "--mission", str(mission_path), "--start", "--exit-when-done", "--out", str(out)],
+                              env=env)
         if comp.returncode not in (0, 1):
             raise RuntimeError(f"companion exited with {comp.returncode}")
     finally:
@@ -80,4 +79,4 @@ def fly(mission_path: Path, m: Mission, out: Path, realtime: bool, port: int, ze
     return json.loads(p.read_text()) if p.exists() else None
 
 
-__all__ = ["run_companion", "fly", "RequestError", "time"]
+__all__ = ["run_companion", "fly", "RequestError"]

@@ -248,7 +248,8 @@ def fly(
     mission: Annotated[Path, typer.Argument(help="mission file")],
     out_dir: Annotated[Path, typer.Option("--out", help="directory for the logs, tlog, summary.json, plots.png")],
     realtime: Annotated[bool, typer.Option("--realtime", help="real time instead of lockstep")] = False,
-    port: Annotated[int, typer.Option(min=1024, max=65535, help="loopback UDP port of the MAVLink link")] = 14540,
+    port: Annotated[int, typer.Option(min=0, max=65535, help="loopback UDP port of the MAVLink link (0: a free one)")] = 0,
+    vehicle: Annotated[Optional[str], typer.Option(help="vehicle name on Zenoh (default: fly-PORT)")] = None,
 ) -> None:
     """Fly a mission end to end: the plant and the companion as separate processes (MAVLink on
     loopback, Zenoh in peer mode), lockstep by default."""
@@ -262,8 +263,17 @@ def fly(
         err.print(f"[red]error:[/red] {escape(str(e))}")
         raise typer.Exit(EXIT_BAD_INPUT) from None
     _out_dir(out_dir)
+    if port == 0:
+        import socket
+
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sk:
+            sk.bind(("127.0.0.1", 0))
+            port = sk.getsockname()[1]
+    elif port < 1024:
+        err.print("[red]error:[/red] --port: use 0 or 1024..65535")
+        raise typer.Exit(EXIT_BAD_INPUT)
     t0 = time.perf_counter()
-    s = do_fly(mission, m, out_dir, realtime, port, [])
+    s = do_fly(mission, m, out_dir, realtime, port, vehicle or f"fly-{port}")
     if s is None:
         err.print("[red]error:[/red] the flight produced no summary (see plant.log)")
         raise typer.Exit(EXIT_FLIGHT_FAILED)

@@ -92,6 +92,12 @@ HELP = {
     "bench": ["--quick", "--json"],
     "validate": ["mission file to check"],
     "params": ["--json"],
+    "plant": ["--mavlink", "--clock", "--config", "--load-mass-kg", "--tlog", "--duration-s", "--stats"],
+    "companion": ["--mavlink", "--vehicle", "--autopilot", "--zenoh", "--zenoh-config", "--mission", "--out"],
+    "fly": ["--out", "--realtime", "--port"],
+    "cmd": ["--vehicle", "--amount-kg", "--zenoh"],
+    "monitor": ["--vehicle", "--record", "--duration-s"],
+    "mission": ["upload"],
 }
 
 
@@ -185,7 +191,7 @@ def test_readme_setup_command(tmp_path):
     lines = [ln.strip() for ln in block.group(1).splitlines() if ln.strip()]
     assert len(lines) == 2 and lines[0].startswith("python3 -m pip install -e")
     command = lines[1]
-    assert command == "longline sim mission/examples/paper-mass.yaml --out runs/paper-mass"
+    assert command == "longline fly mission/examples/paper-mass.yaml --out runs/paper-mass"
 
     shutil.copytree(EXAMPLES, tmp_path / "mission" / "examples",
                     ignore=shutil.ignore_patterns("__pycache__", "*.py"))
@@ -200,6 +206,8 @@ def test_readme_setup_command(tmp_path):
     assert header == list(COLUMNS) and len(rows) > 100
     s = json.loads((out / "summary.json").read_text())
     check_summary(s, "README")
+    assert s["harness"] == "mavlink" and s["landing_error_m"] < 0.02
+    assert (out / "plots.png").stat().st_size > 20_000 and (out / "plant.tlog").stat().st_size > 0
     assert s["final_location"] == 8 and s["landing_error_m"] < 0.05
     # the 0.02 kg drop at x = 5 m: two settling figures, true masses 0.085 then 0.065
     assert s["mass_true_kg"] == pytest.approx([0.085, 0.065])
