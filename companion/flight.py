@@ -159,6 +159,9 @@ class Companion:
                 raise RequestError("start refused: autopilot not healthy (pre-arm check)")
             if self.max_thrust_n is None:
                 raise RequestError(f"start refused: {self.profile.thrust_param} not read yet")
+            if not self.params_verified():
+                raise RequestError("start refused: required autopilot parameters not verified "
+                                   f"({', '.join(n for n, _, _ in self.profile.required_params)})")
             self._begin_start()
             return "start accepted"
         if cmd == "release-load":
@@ -286,8 +289,9 @@ class Companion:
                                f"mode {view.custom_mode:#x}; not resuming the mission")
         if self.max_thrust_n is None and self.profile.thrust_param in view.params and self.setup is not None:
             self._thrust_scale()
+        self._required_params()
         if (self.autostart and self.phase == "idle" and self.mission is not None and view.sensors_ok
-                and self.max_thrust_n is not None):
+                and self.max_thrust_n is not None and self.params_verified()):
             self.autostart = False
             self._begin_start()
         if self.phase in ("starting", "flying"):
@@ -311,6 +315,21 @@ class Companion:
         for name, _, _ in self.profile.required_params:
             self.link.request_param(name)
         self.event("link", f"autopilot connected on {self.link.url}")
+
+    def _required_params(self) -> None:
+        """Set and verify the profile's required parameter bits (ArduPilot: GUID_OPTIONS bit 3)."""
+        for name, bits, mask in self.profile.required_params:
+            have = self.link.view.params.get(name)
+            if have is None or (int(have) & mask) == bits:
+                continue
+            if not getattr(self, "_param_set_sent", False):
+                self._param_set_sent = True
+                self.link.set_param(name, float((int(have) & ~mask) | bits))
+                self.event("link", f"setting {name} to {(int(have) & ~mask) | bits} (thrust read as thrust)")
+
+    def params_verified(self) -> bool:
+        return all(name in self.link.view.params and (int(self.link.view.params[name]) & mask) == bits
+                   for name, bits, mask in self.profile.required_params)
 
     def _thrust_scale(self) -> None:
         m = self.mission.companion.model

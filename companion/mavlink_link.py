@@ -72,6 +72,7 @@ class VehicleView:
     load_mass_true_kg: float = math.nan  # NAMED_VALUE_FLOAT LOAD_KG (SITL plant only)
     tension_n: float = math.nan
     landed_state: int = 0
+    origin: tuple | None = None  # HOME_POSITION (lat_deg, lon_deg, alt_m)
     params: dict[str, float] = field(default_factory=dict)
     statustexts: list[tuple[int, str]] = field(default_factory=list)
 
@@ -135,6 +136,8 @@ class MavlinkLink:
                 v.p_q = frames.world_from_ned((msg.x, msg.y, msg.z))
                 v.v_q = frames.world_from_ned((msg.vx, msg.vy, msg.vz))
                 v.pos_t_us = msg.time_boot_ms * 1000
+            elif t == "HOME_POSITION":
+                v.origin = (msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
             elif t == "EXTENDED_SYS_STATE":
                 v.landed_state = msg.landed_state
             elif t == "COMMAND_ACK":
@@ -167,10 +170,9 @@ class MavlinkLink:
 
     def _payload_report(self, msg: Any) -> None:
         """ArduPilot's SITL slung payload: its own MAVLink system, GLOBAL_POSITION_INT ~10 Hz."""
-        origin = self.view.params.get("_origin")
-        if origin is None:
+        if self.view.origin is None:
             return
-        lat0, lon0, alt0 = origin
+        lat0, lon0, alt0 = self.view.origin
         p_ned = frames.ned_from_geodetic(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0, lat0, lon0, alt0)
         self.view.p_l = frames.world_from_ned(p_ned)
         self.view.v_l = frames.world_from_ned((msg.vx / 100.0, msg.vy / 100.0, msg.vz / 100.0))
