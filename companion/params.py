@@ -69,47 +69,36 @@ class CompanionParams(Params):
     filters: FilterParams = FilterParams()
 
 
+_BETA_NAMES = {1: "liftoff_height_m", 2: "cruise_speed_m_s", 3: "transit_end_m", 4: "descent_speed_m_s",
+               5: "landing_distance_m", 6: "touchdown_height_m", 7: "final_height_m", 8: "climb_rate_m_s",
+               9: "vertical_decel_m_s2", 10: "forward_accel_m_s2", 11: "forward_decel_m_s2"}
+
+
+def _beta(n: int, default: float, unit: str, doc: str, **rng: float):
+    """Beta ``n`` of Table 4: accepted under its role name or as ``beta<n>``."""
+    return Field(default, description=f"beta{n}: {doc}", json_schema_extra={"unit": unit},
+                 validation_alias=AliasChoices(_BETA_NAMES[n], f"beta{n}"), **rng)
+
+
 class Betas(Params):
     """Trajectory parameters of Table 4, named by the role this implementation gives them."""
 
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False, strict=True,
                               populate_by_name=True)
 
-    liftoff_height_m: float = Field(0.5, gt=0.0, le=100.0, json_schema_extra={"unit": "m"},
-                                    validation_alias=AliasChoices("liftoff_height_m", "beta1"),
-                                    description="beta1: load height that ends lift-off (1 -> 2)")
-    cruise_speed_m_s: float = Field(0.35, gt=0.0, le=20.0, json_schema_extra={"unit": "m/s"},
-                                    validation_alias=AliasChoices("cruise_speed_m_s", "beta2"),
-                                    description="beta2: forward speed held in MCF")
-    transit_end_m: float = Field(8.7, gt=0.0, le=1e4, json_schema_extra={"unit": "m"},
-                                 validation_alias=AliasChoices("transit_end_m", "beta3"),
-                                 description="beta3: along-track load position that ends a "
-                                             "transit-only mission")
-    descent_speed_m_s: float = Field(0.11, gt=0.0, le=10.0, json_schema_extra={"unit": "m/s"},
-                                     validation_alias=AliasChoices("descent_speed_m_s", "beta4"),
-                                     description="beta4: descent speed in L")
-    landing_distance_m: float = Field(10.0, gt=0.0, le=1e4, json_schema_extra={"unit": "m"},
-                                      validation_alias=AliasChoices("landing_distance_m", "beta5"),
-                                      description="beta5: default distance from the start point "
-                                                  "to the landing point along x")
-    touchdown_height_m: float = Field(0.03, ge=0.0, le=10.0, json_schema_extra={"unit": "m"},
-                                      validation_alias=AliasChoices("touchdown_height_m", "beta6"),
-                                      description="beta6: load height that ends L (7 -> 8)")
-    final_height_m: float = Field(0.0, ge=0.0, le=10.0, json_schema_extra={"unit": "m"},
-                                  validation_alias=AliasChoices("final_height_m", "beta7"),
-                                  description="beta7: load height held in FA")
-    climb_rate_m_s: float = Field(0.15, gt=0.0, le=10.0, json_schema_extra={"unit": "m/s"},
-                                  validation_alias=AliasChoices("climb_rate_m_s", "beta8"),
-                                  description="beta8: climb rate in LO")
-    vertical_decel_m_s2: float = Field(0.04, gt=0.0, le=20.0, json_schema_extra={"unit": "m/s^2"},
-                                       validation_alias=AliasChoices("vertical_decel_m_s2", "beta9"),
-                                       description="beta9: vertical deceleration in R0V")
-    forward_accel_m_s2: float = Field(0.3, gt=0.0, le=20.0, json_schema_extra={"unit": "m/s^2"},
-                                      validation_alias=AliasChoices("forward_accel_m_s2", "beta10"),
-                                      description="beta10: forward acceleration in RCF")
-    forward_decel_m_s2: float = Field(0.08, gt=0.0, le=20.0, json_schema_extra={"unit": "m/s^2"},
-                                      validation_alias=AliasChoices("forward_decel_m_s2", "beta11"),
-                                      description="beta11: forward deceleration in R0F")
+    liftoff_height_m: float = _beta(1, 0.5, "m", "load height that ends lift-off (1 -> 2)", gt=0.0, le=100.0)
+    cruise_speed_m_s: float = _beta(2, 0.35, "m/s", "forward speed held in MCF", gt=0.0, le=20.0)
+    transit_end_m: float = _beta(3, 8.7, "m", "along-track load position that ends a transit-only mission",
+                                 gt=0.0, le=1e4)
+    descent_speed_m_s: float = _beta(4, 0.11, "m/s", "descent speed in L", gt=0.0, le=10.0)
+    landing_distance_m: float = _beta(5, 10.0, "m", "default distance from the start point to the landing "
+                                      "point along x", gt=0.0, le=1e4)
+    touchdown_height_m: float = _beta(6, 0.03, "m", "load height that ends L (7 -> 8)", ge=0.0, le=10.0)
+    final_height_m: float = _beta(7, 0.0, "m", "load height held in FA", ge=0.0, le=10.0)
+    climb_rate_m_s: float = _beta(8, 0.15, "m/s", "climb rate in LO", gt=0.0, le=10.0)
+    vertical_decel_m_s2: float = _beta(9, 0.04, "m/s^2", "vertical deceleration in R0V", gt=0.0, le=20.0)
+    forward_accel_m_s2: float = _beta(10, 0.3, "m/s^2", "forward acceleration in RCF", gt=0.0, le=20.0)
+    forward_decel_m_s2: float = _beta(11, 0.08, "m/s^2", "forward deceleration in R0F", gt=0.0, le=20.0)
 
     @model_validator(mode="after")
     def _heights(self) -> "Betas":

@@ -37,6 +37,19 @@ def _load(path: Path):
         raise typer.Exit(EXIT_BAD_INPUT) from None
 
 
+def _load_for_mavlink(path: Path):
+    """A mission that can also be flown over MAVLink (only releases as mass events)."""
+    from companion.flight import RequestError, mission_for_mavlink
+
+    m = _load(path)
+    try:
+        mission_for_mavlink(m)
+    except RequestError as e:
+        err.print(f"[red]error:[/red] {escape(str(e))}")
+        raise typer.Exit(EXIT_BAD_INPUT) from None
+    return m
+
+
 def _out_dir(path: Path) -> Path:
     """Refuse an ``--out`` that exists and is not a directory, before anything is flown."""
     if path.exists() and not path.is_dir():
@@ -253,15 +266,9 @@ def fly(
 ) -> None:
     """Fly a mission end to end: the plant and the companion as separate processes (MAVLink on
     loopback, Zenoh in peer mode), lockstep by default."""
-    from companion.flight import RequestError, mission_for_mavlink
     from companion.main import fly as do_fly
 
-    m = _load(mission)
-    try:
-        mission_for_mavlink(m)
-    except RequestError as e:
-        err.print(f"[red]error:[/red] {escape(str(e))}")
-        raise typer.Exit(EXIT_BAD_INPUT) from None
+    m = _load_for_mavlink(mission)
     _out_dir(out_dir)
     if port == 0:
         import socket
@@ -310,14 +317,7 @@ def mission_upload(
     timeout_s: Annotated[float, typer.Option(min=0.1, max=600.0, help="wait this long for the companion")] = 10.0,
 ) -> None:
     """Upload a mission to a vehicle's companion. Exit 0 accepted, 1 refused, 2 bad file, 3 no companion."""
-    from companion.flight import RequestError, mission_for_mavlink
-
-    m = _load(mission)
-    try:
-        mission_for_mavlink(m)
-    except RequestError as e:
-        err.print(f"[red]error:[/red] {escape(str(e))}")
-        raise typer.Exit(EXIT_BAD_INPUT) from None
+    m = _load_for_mavlink(mission)
     _zenoh_call(vehicle, "mission", m.model_dump_json(by_alias=True), zenoh, zenoh_config, timeout_s)
 
 
