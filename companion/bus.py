@@ -37,6 +37,12 @@ class ZenohConfigError(ValueError):
     pass
 
 
+def check_endpoint(endpoint: str, flag: str = "--zenoh") -> str:
+    if not _ENDPOINT.match(endpoint):
+        raise ZenohConfigError(f"{flag} {endpoint!r}: expected PROTOCOL/HOST:PORT, e.g. tcp/127.0.0.1:7447")
+    return endpoint
+
+
 def zenoh_config(endpoint: str | None, config_file: Path | None):
     """A ``zenoh.Config``: client of ``endpoint``, from ``config_file``, or peer mode."""
     import zenoh
@@ -50,8 +56,7 @@ def zenoh_config(endpoint: str | None, config_file: Path | None):
             raise ZenohConfigError(f"--zenoh-config {config_file}: {e}") from None
     cfg = zenoh.Config()
     if endpoint is not None:
-        if not _ENDPOINT.match(endpoint):
-            raise ZenohConfigError(f"--zenoh {endpoint!r}: expected PROTOCOL/HOST:PORT, e.g. tcp/127.0.0.1:7447")
+        check_endpoint(endpoint)
         cfg.insert_json5("mode", '"client"')
         cfg.insert_json5("connect/endpoints", json.dumps([endpoint]))
     else:

@@ -469,6 +469,7 @@ class Companion:
 
     def _complete(self) -> None:
         self.result = self._summary()
+        self._write_outputs()
         self.phase = "done" if self.exit_when_done else "idle"
         self.event("phase", f"flight finished: {self.result.get('status') if self.result else None}")
 
@@ -492,8 +493,16 @@ class Companion:
         return s
 
     def _finish_outputs(self) -> None:
-        if self.result is None and self.rows:
+        """On exit: the flight in progress (or the last one, if it was not written yet)."""
+        if self.rows and (self.result is None or self.phase != "done" and self.phase != "idle"):
             self.result = self._summary()
+            self._written = False
+        if not getattr(self, "_written", False):
+            self._write_outputs()
+
+    def _write_outputs(self) -> None:
+        """``out_dir/log.csv``, ``summary.json``, ``plots.png`` of the latest flight."""
+        self._written = True
         if self.out_dir is None or self.result is None:
             return
         import json

@@ -393,6 +393,69 @@ def monitor(
         err.print(f"{n} state samples" + (f", recorded to {escape(str(record))}" if record else ""))
 
 
+@app.command()
+def router(
+    listen: Annotated[list[str], typer.Option("--listen", help="endpoint to listen on (repeatable)")] = ["tcp/0.0.0.0:7447"],  # noqa: B006
+) -> None:
+    """A Zenoh router (a Python session in router mode) for when zenohd is not at hand."""
+    import signal
+    import threading
+
+    import zenoh
+
+    from companion.bus import ZenohConfigError, check_endpoint
+
+    try:
+        for ep in listen:
+            check_endpoint(ep, "--listen")
+    except ZenohConfigError as e:
+        err.print(f"[red]error:[/red] {escape(str(e))}")
+        raise typer.Exit(EXIT_BAD_INPUT) from None
+    cfg = zenoh.Config()
+    cfg.insert_json5("mode", '"router"')
+    cfg.insert_json5("listen/endpoints", json.dumps(listen))
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    try:
+        session = zenoh.open(cfg)
+    except Exception as e:  # noqa: BLE001 - zenoh's own error types
+        err.print(f"[red]error:[/red] cannot start the router: {escape(str(e))}")
+        raise typer.Exit(EXIT_BAD_INPUT) from None
+    err.print(f"zenoh router listening on {', '.join(listen)}")
+    try:
+        stop.wait()
+    finally:
+        session.close()
+
+
+@app.command()
+def ping(
+    mavlink: Annotated[str, typer.Option("--mavlink", help="where the autopilot is (udpout://HOST:PORT ...)")] = "udpout://127.0.0.1:14540",
+    timeout_s: Annotated[float, typer.Option(min=0.1, max=600.0, help="give up after this long")] = 5.0,
+) -> None:
+    """Wait for an autopilot heartbeat (a health check). Exit 0 seen, 1 not seen, 2 bad URL."""
+    from companion.mavlink_link import LinkUrlError, MavlinkLink
+
+    try:
+        link = MavlinkLink(mavlink)
+    except (LinkUrlError, OSError) as e:
+        err.print(f"[red]error:[/red] {escape(str(e))}")
+        raise typer.Exit(EXIT_BAD_INPUT) from None
+    t_end = time.monotonic() + timeout_s
+    try:
+        while time.monotonic() < t_end:
+            link.heartbeat()
+            link.poll(0.2)
+            if link.view.heartbeat_wall > 0:
+                out.print(f"heartbeat: armed={link.view.armed} custom_mode={link.view.custom_mode:#x}")
+                raise typer.Exit(EXIT_OK)
+    finally:
+        link.close()
+    err.print(f"no heartbeat within {timeout_s:g} s on {escape(mavlink)}")
+    raise typer.Exit(EXIT_FLIGHT_FAILED)
+
+
 def main() -> None:
     app()
 

@@ -135,10 +135,10 @@ def parse_url(url: str) -> tuple[str, str, int]:
                 if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
                     raise UrlError(f"{url!r}: expected {scheme}://HOST:PORT")
                 try:
-                    socket.inet_aton(host if host != "localhost" else "127.0.0.1")
+                    addr = socket.gethostbyname(host)
                 except OSError:
-                    raise UrlError(f"{url!r}: HOST must be an IPv4 address") from None
-                return scheme, "127.0.0.1" if host == "localhost" else host, int(port)
+                    raise UrlError(f"{url!r}: cannot resolve {host!r}") from None
+                return scheme, addr, int(port)
     raise UrlError(f"{url!r}: unsupported; use udpin://HOST:PORT or udpout://HOST:PORT")
 
 
