@@ -429,9 +429,14 @@ class PlantServer:
             msgs = peer.parser.parse_buffer(data) or []
         except Exception:  # noqa: BLE001 - a malformed frame must never stop the vehicle
             self.stats.rx_bad += 1
+            msgs = []
+        if msgs is None or peer.parser.buf_len() > 0:
+            # a UDP datagram carries whole frames: a partial frame left over is garbage and must
+            # not swallow the next datagram's frame
+            if peer.parser.buf_len() > 0:
+                self.stats.rx_bad += 1
             peer.parser = mavlink.MAVLink(None)
             peer.parser.robust_parsing = True
-            return
         for msg in msgs:
             name = msg.get_type()
             if name == "BAD_DATA":
@@ -537,6 +542,12 @@ class PlantServer:
         # where NaN means "default" (DO_GRIPPER's amount)
         raw = [msg.param1, msg.param2, msg.param3, msg.param4]
         p = [x if math.isfinite(x) else 0.0 for x in raw]
+        selectors = {M.MAV_CMD_COMPONENT_ARM_DISARM: (0,), M.MAV_CMD_DO_SET_MODE: (0, 1, 2),
+                     M.MAV_CMD_DO_GRIPPER: (1,)}.get(cmd, ())
+        if any(not math.isfinite(raw[i]) for i in selectors):  # NaN must never pick an action
+            self._rejected(f"command {cmd} with a non-finite parameter")
+            self._ack(lk, addr, msg, M.MAV_RESULT_DENIED)
+            return
         ok_, denied, unsupported = M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_DENIED, M.MAV_RESULT_UNSUPPORTED
         if cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
             if p[0] not in (0.0, 1.0):
@@ -544,6 +555,7 @@ class PlantServer:
                 return
             self.st, ok, why = ap.arm(self.st, p[0] == 1.0, force=int(p[1]) == 21196)
             self._ack(lk, addr, msg, ok_ if ok else denied)
+            self.send_stream(M.MAVLINK_MSG_ID_HEARTBEAT)
             self.event(why, M.MAV_SEVERITY_INFO if ok else M.MAV_SEVERITY_WARNING)
         elif cmd == M.MAV_CMD_DO_SET_MODE:
             if not int(p[0]) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
@@ -552,10 +564,12 @@ class PlantServer:
             mode = ap.custom_mode(int(p[1]), int(p[2]))
             self.st, ok, why = ap.set_mode(self.st, mode, self.c)
             self._ack(lk, addr, msg, ok_ if ok else denied)
+            self.send_stream(M.MAVLINK_MSG_ID_HEARTBEAT)
             self.event(f"mode {why}" if ok else why, M.MAV_SEVERITY_INFO if ok else M.MAV_SEVERITY_WARNING)
         elif cmd == M.MAV_CMD_NAV_LAND:
             self.st, ok, why = ap.land(self.st, self.c)
             self._ack(lk, addr, msg, ok_ if ok else denied)
+            self.send_stream(M.MAVLINK_MSG_ID_HEARTBEAT)
             self.event(why)
         elif cmd == M.MAV_CMD_NAV_TAKEOFF:
             self._ack(lk, addr, msg, denied)
@@ -571,7 +585,7 @@ class PlantServer:
             self.event(why)
         elif cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
             mid = int(p[0]) if math.isfinite(raw[0]) else -1
-            if mid not in DEFAULT_RATES_HZ or not math.isfinite(raw[1]) or p[1] < -1:
+            if mid not in DEFAULT_RATES_HZ or not math.isfinite(raw[1]) or (p[1] < 0 and p[1] != -1):
                 self._ack(lk, addr, msg, unsupported if mid not in DEFAULT_RATES_HZ else denied)
                 return
             if p[1] == 0:

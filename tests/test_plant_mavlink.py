@@ -155,12 +155,12 @@ class Client:
         for mid in mids:
             assert self.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, mid, -1) == ACCEPTED
 
-    def sim_at(self, wall: float) -> float:
-        """Simulated time [s] at wall time ``wall`` (perf_counter): the least-delayed telemetry
-        sample fixes the offset of the clock (simulated = speed x wall + offset)."""
+    def sim_now(self) -> float:
+        """Simulated time [s] now, from the latest stamped telemetry (a close estimate that only
+        decides when to act; what is asserted is timed from the tlog, see ``setpoint_times``)."""
         assert self.clock, "no stamped telemetry seen"
-        w0 = min(rx - sim / self.speed for rx, sim in self.clock)
-        return (wall - w0) * self.speed
+        rx, sim = self.clock[-1]
+        return sim + (time.perf_counter() - rx) * self.speed
 
     def param_set(self, name: str, value: float, timeout: float = 2.0) -> float:
         self.m.mav.param_set_send(1, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32)
@@ -223,9 +223,26 @@ def arm_offboard(c: Client) -> float:
     of the switch. The heartbeat confirming it comes with the next 1 Hz (simulated) beat."""
     assert c.command(ARM_CMD, 1) == ACCEPTED
     assert c.command(SET_MODE, CUSTOM, 6, 0) == ACCEPTED
-    t = c.sim_at(time.perf_counter())
+    t = c.sim_now()
     c.wait(lambda m: is_hb(m) and m.custom_mode == OFFBOARD and m.base_mode & ARMED, 3.0, "armed OFFBOARD")
     return t
+
+
+def setpoint_times(tlog: Path, compid: int = 191) -> list[float]:
+    """Simulated time [s] at which the plant took each SET_ATTITUDE_TARGET of component
+    ``compid`` (the Streamer's): the stamp of the last state message it sent before it, in tlog
+    order; exact to one telemetry period (20 ms), whatever the wall clock did."""
+    log = mavutil.mavlink_connection(str(tlog))
+    sim, out = 0.0, []
+    while (m := log.recv_match()) is not None:
+        t = m.get_type()
+        if m.get_srcSystem() == 1 and t in ("ATTITUDE", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "HIGHRES_IMU",
+                                            "ODOMETRY"):
+            sim = (m.time_usec / 1e6) if t in ("ODOMETRY", "HIGHRES_IMU") else m.time_boot_ms / 1e3
+        elif t == "SET_ATTITUDE_TARGET" and m.get_srcSystem() == 255 and m.get_srcComponent() == compid:
+            out.append(sim)
+    log.close()
+    return out
 
 
 def event_time(stats: dict, prefix: str) -> float:
@@ -331,7 +348,6 @@ def test_offboard_loss_failsafe_holds_lands_and_disarms(plants):
                2.0 / speed + 2.0, "2 s of climb")
     finally:
         s.stop()
-    t_last = c.sim_at(s.sent[-1])
     z_climb = c.latest["LOCAL_POSITION_NED"].z
     assert z_climb < -1.0, z_climb  # climbed (NED: z down)
     c.wait(lambda m: m.get_type() == "EXTENDED_SYS_STATE", 2.0, "EXTENDED_SYS_STATE")
@@ -361,6 +377,7 @@ def test_offboard_loss_failsafe_holds_lands_and_disarms(plants):
     c.close()
 
     t_fs = event_time(stats, "failsafe: offboard lost")
+    t_last = setpoint_times(p.tlog)[-1]
     t_land = event_time(stats, "failsafe: landing")
     t_down = event_time(stats, "touchdown")
     t_disarm = event_time(stats, "disarmed after landing")
@@ -370,7 +387,7 @@ def test_offboard_loss_failsafe_holds_lands_and_disarms(plants):
     report("failsafe.climb_height_m", round(-z_climb, 2))
     report("failsafe.events", stats["events"])
     report("failsafe.land_to_touchdown_s(sim)", round(t_down - t_land, 3))
-    assert 0.95 <= t_fs - t_last <= 1.25, (t_fs, t_last)  # COM_OF_LOSS_T = 1 s
+    assert 0.99 <= t_fs - t_last <= 1.05, (t_fs, t_last)  # COM_OF_LOSS_T = 1 s (simulated)
     assert t_land - t_fs == pytest.approx(2.0, abs=0.0015)  # LL_FS_HOLD_S
     assert t_disarm - t_down == pytest.approx(2.0, abs=0.0015)  # COM_DISARM_LAND
     assert stats["final"] == {"armed": False, "mode": "AUTO.LAND", "pinned": True, "load_mass_kg": LOAD_KG,
@@ -467,7 +484,8 @@ def test_commands_intervals_requests_and_params(plants):
     odos = [m for m in got if m.get_type() == "ODOMETRY"]
     assert not [m for m in got if m.get_type() == "HOME_POSITION"]  # its 0.5 Hz stream is off
     rate = (len(odos) - 1) / (odos[-1]._rx - odos[0]._rx)
-    d = [b.time_usec - a.time_usec for a, b in zip(odos, odos[1:])]
+    # (the first one after the change comes one physics step after it, the grid starts there)
+    d = [b.time_usec - a.time_usec for a, b in zip(odos[1:], odos[2:])]
     report("commands.odometry_rate_hz", round(rate, 2))
     assert 45.0 <= rate <= 55.0, rate
     assert all(x > 0 and x % 20_000 == 0 for x in d), d
@@ -528,15 +546,15 @@ def test_commands_intervals_requests_and_params(plants):
         assert c.command(ARM_CMD, 0) == DENIED  # disarm in the air without force
     finally:
         s.stop()
-    t_last = c.sim_at(s.sent[-1])
     c.wait(lambda m: is_hb(m) and m.custom_mode == LOITER, 1.5, "failsafe AUTO.LOITER")
     assert c.command(M.MAV_CMD_NAV_LAND) == ACCEPTED
     c.wait(lambda m: is_hb(m) and m.custom_mode == LAND, 1.0, "AUTO.LAND")
     stats = stop_plant(p)
     c.close()
     t_fs = event_time(stats, "failsafe: offboard lost")
+    t_last = setpoint_times(p.tlog)[-1]
     report("commands.loss_to_failsafe_s(COM_OF_LOSS_T=0.5)", round(t_fs - t_last, 3))
-    assert 0.45 <= t_fs - t_last <= 0.7, (t_fs, t_last)
+    assert 0.49 <= t_fs - t_last <= 0.55, (t_fs, t_last)  # simulated
     assert stats["rx_rejected"] >= 6  # five refused PARAM_SETs and the unknown one
 
 
@@ -832,22 +850,28 @@ def test_bad_input_fuzz(plants):
             arm_offboard(c)
             c.collect(0.5)
             bad = bad_setpoints(enc)
-            n_bad, atts, hbs = 0, [], []
+            n_bad, atts, lpns, hbs = 0, [], [], []
             end = time.perf_counter() + 1.0
             while time.perf_counter() < end:
                 fz.sendto(bad[n_bad % len(bad)], dest)
                 n_bad += 1
                 for m in c.collect(0.004):
-                    (atts if m.get_type() == "ATTITUDE" else hbs if is_hb(m) else []).append(m)
+                    t = m.get_type()
+                    (atts if t == "ATTITUDE" else lpns if t == "LOCAL_POSITION_NED" else hbs if is_hb(m)
+                     else []).append(m)
         finally:
             s.stop()
-        t_last = c.sim_at(s.sent[-1])
-        assert n_bad > 100 and len(atts) > 50 and hbs
+        assert n_bad > 100 and len(atts) > 50 and len(lpns) > 50 and hbs
         assert all(h.custom_mode == OFFBOARD for h in hbs)
-        assert all(math.isfinite(x) for a in atts for x in (a.roll, a.pitch, a.yaw, a.rollspeed, a.pitchspeed))
+        assert all(math.isfinite(x) for a in atts
+                   for x in (a.roll, a.pitch, a.yaw, a.rollspeed, a.pitchspeed, a.yawspeed))
+        assert all(math.isfinite(x) for m in lpns for x in (m.x, m.y, m.z, m.vx, m.vy, m.vz))
         tilt = max(max(abs(a.roll), abs(a.pitch)) for a in atts)
-        report("fuzz.max_tilt_rad_under_bad_setpoints", tilt)
-        assert tilt < 0.02
+        rate = max(max(abs(a.rollspeed), abs(a.pitchspeed), abs(a.yawspeed)) for a in atts)
+        vz = max(abs(m.vz) for m in lpns)
+        report("fuzz.under_bad_setpoints(max tilt rad, max rate rad/s, max |vz| m/s)", (tilt, rate, vz))
+        assert tilt < 0.02 and rate < 0.05  # level: no bad attitude or body rate was applied
+        assert vz < 0.3  # hovering: no thrust 5.0 (50 N) or -0.5 was applied
 
         # only bad setpoints now: they do not keep the offboard stream alive -> failsafe
         loiter = None
@@ -866,25 +890,18 @@ def test_bad_input_fuzz(plants):
     stats = stop_plant(p)
     c.close()
     t_fs = event_time(stats, "failsafe: offboard lost")
+    t_last = setpoint_times(p.tlog)[-1]
     report("fuzz.stats", {k: stats[k] for k in ("rx_frames", "rx_bad", "rx_unknown", "rx_rejected", "rx_setpoints")})
     assert stats["rx_bad"] > 0 and stats["rx_unknown"] > 0 and stats["rx_rejected"] > 0
     assert stats["rx_rejected"] >= n_bad  # every bad setpoint after the peer recovered was refused
-    assert 0.95 <= t_fs - t_last <= 1.3, (t_fs, t_last)
+    assert 0.99 <= t_fs - t_last <= 1.05, (t_fs, t_last)  # from the last valid one
 
 
 # --------------------------------------------------------------------------- non-finite command params
 
-NON_FINITE_BUG = (
-    "plant bug: PlantServer._on_command reads every non-finite param as 0.0, also the ones that "
-    "select an action: DO_GRIPPER param2 = NaN/inf becomes GRIPPER_ACTION_RELEASE (0) and drops "
-    "the load; COMPONENT_ARM_DISARM param1 = NaN becomes 0 = disarm. A non-finite action param "
-    "should be DENIED")
-
-
 def test_non_finite_command_params_are_answered(plants):
     """Every command is answered whatever its params, and a non-finite param that selects an
-    action is refused, never read as 0 (GRIPPER_ACTION_RELEASE, disarm). While the known bug is
-    there (exactly those two misreadings) the test is marked xfail; anything else fails."""
+    action is refused, never read as 0 (GRIPPER_ACTION_RELEASE, disarm)."""
     nan, inf = float("nan"), float("inf")
     p = plants("realtime")
     c = Client(p)
@@ -926,7 +943,4 @@ def test_non_finite_command_params_are_answered(plants):
     if results["SET_MESSAGE_INTERVAL id=NaN"] not in (UNSUPPORTED, None) \
             or results["REQUEST_MESSAGE id=inf"] not in (UNSUPPORTED, None):
         violations.add("a non-finite message id not UNSUPPORTED")
-    known = {"ARM param1=NaN not denied", "DO_GRIPPER with a non-finite action released the load"}
-    if violations and violations <= known:
-        pytest.xfail(f"{NON_FINITE_BUG}: {sorted(violations)}")
     assert not violations, (sorted(violations), results)

@@ -1,0 +1,82 @@
+#!/usr/bin/env bash
+# Smoke test of the docker compose stack, on a Docker engine without an image registry:
+# build the base image from Debian's packages (cached), the longline image from host-built
+# wheels, bring the stack up, upload the example mission over Zenoh from the host, start it,
+# wait for the landing and check summary.json in the log volume; then fly again and cut the
+# companion off the network mid-flight: the plant's failsafe must land. Always tears down.
+#   docker/smoke.sh            exit 0 pass, 1 fail, 77 no Docker engine
+set -euo pipefail
+cd "$(dirname "$0")/.."
+here=$(pwd)
+if ! docker info >/dev/null 2>&1; then
+  echo "smoke: no Docker engine answers: skipped" >&2
+  exit 77
+fi
+if docker compose version >/dev/null 2>&1; then compose_bin=(docker compose); else compose_bin=(docker-compose); fi
+project=${SMOKE_PROJECT:-longline-smoke}
+vehicle=smoke1
+zenoh=tcp/127.0.0.1:${SMOKE_ZENOH_PORT:-7447}
+compose=("${compose_bin[@]}" -p "$project" -f "$here/docker/compose.yaml" --env-file "$here/docker/local.env")
+export VEHICLE=$vehicle PLANT_CLOCK=${PLANT_CLOCK:-realtime}
+say() { printf '[smoke %5ss] %s\n' "$(( $(date +%s) - t_start ))" "$*"; }
+t_start=$(date +%s)
+deadline() { [ "$(date +%s)" -lt "$1" ] || { say "FAIL: $2"; exit 1; }; }
+cleanup() {
+  "${compose[@]}" logs --no-color > "${SMOKE_LOGS:-/tmp/longline-smoke.log}" 2>&1 || true
+  "${compose[@]}" down -v --remove-orphans >/dev/null 2>&1 || true
+}
+trap cleanup EXIT
+
+docker/build-base.sh longline-base:bookworm
+docker/build-wheels.sh
+t_build=$(date +%s)
+docker build -q -f docker/Dockerfile --build-arg BASE=longline-base:bookworm -t longline:local . >/dev/null
+size=$(docker image inspect -f '{{.Size}}' longline:local | awk '{printf "%.0f MB", $1/1e6}')
+say "image longline:local built in $(( $(date +%s) - t_build )) s, $size"
+
+"${compose[@]}" down -v --remove-orphans >/dev/null 2>&1 || true
+"${compose[@]}" up -d
+t_up=$(date +%s)
+until [ "$(docker inspect -f '{{.State.Health.Status}}' "$("${compose[@]}" ps -q companion)" 2>/dev/null)" = healthy ]; do
+  deadline $(( t_up + 180 )) "companion not healthy"
+  sleep 2
+done
+say "stack healthy after $(( $(date +%s) - t_up )) s"
+
+status() { longline cmd status --vehicle "$vehicle" --zenoh "$zenoh" --timeout-s 5 2>/dev/null || true; }
+longline mission upload mission/examples/paper-mass.yaml --vehicle "$vehicle" --zenoh "$zenoh"
+longline cmd start --vehicle "$vehicle" --zenoh "$zenoh"
+t_fly=$(date +%s)
+until "${compose[@]}" exec -T companion test -s /data/flight/summary.json 2>/dev/null; do
+  deadline $(( t_fly + 240 )) "no landing (summary.json) within 240 s; last status: $(status)"
+  sleep 3
+done
+say "first landing $(( $(date +%s) - t_fly )) s after start ($(( $(date +%s) - t_up )) s after up)"
+"${compose[@]}" exec -T companion cat /data/flight/summary.json > /tmp/longline-smoke-summary.json
+python3 - /tmp/longline-smoke-summary.json <<'PY'
+import json, sys
+s = json.load(open(sys.argv[1]))
+assert s["stable"] and s["final_location"] == 8, s
+assert s["landing_error_m"] < 0.02, s["landing_error_m"]
+assert all(x is not None and x < 3.0 for x in s["mass_settle_s"]), s["mass_settle_s"]
+print(f"summary ok: landing error {s['landing_error_m']*1000:.2f} mm, settle {s['mass_settle_s']}")
+PY
+
+# failure case: the companion loses its network mid-flight; the plant's failsafe lands
+until status | grep -q "phase=idle"; do deadline $(( t_fly + 300 )) "companion not idle"; sleep 2; done
+longline mission upload mission/examples/paper-mass.yaml --vehicle "$vehicle" --zenoh "$zenoh"
+longline cmd start --vehicle "$vehicle" --zenoh "$zenoh"
+t2=$(date +%s)
+until status | grep -q "location=2"; do deadline $(( t2 + 60 )) "second flight did not lift off"; sleep 1; done
+docker network disconnect "${project}_default" "$("${compose[@]}" ps -q companion)"
+say "companion disconnected in flight"
+until "${compose[@]}" logs --no-color plant 2>/dev/null | grep -q "disarmed after landing.*" && \
+      [ "$("${compose[@]}" logs --no-color plant | grep -c 'disarmed after landing')" -ge 2 ]; do
+  deadline $(( t2 + 120 )) "plant failsafe did not land"
+  sleep 2
+done
+log=$("${compose[@]}" logs --no-color plant)
+echo "$log" | grep -q "failsafe: offboard lost" || { say "FAIL: no failsafe in the plant log"; exit 1; }
+[ "$(echo "$log" | grep -c 'released')" -eq 1 ] || { say "FAIL: the load was released in the failsafe flight"; exit 1; }
+say "failsafe landed the vehicle with the load attached $(( $(date +%s) - t2 )) s after start"
+say "PASS"

@@ -1,0 +1,670 @@
+"""The companion against the SITL plant as real processes: loopback UDP (MAVLink 2), real Zenoh
+sessions in peer mode, command-line clients in their own processes, no mocks.
+
+What is covered: ``longline fly`` in lockstep agrees with the in-process simulator; a mission
+uploaded and started over Zenoh by client processes, with a load release commanded mid-flight
+(the plant's true mass drops, the estimate follows within 2.5 s of simulated time, the mission
+completes); telemetry/state received by another process at 25 Hz of vehicle time with no gap
+from takeoff to landing; the plant's failsafe landing (load kept) when the companion is killed;
+bad missions and commands over Zenoh refused with a message and no change of state, and the
+command-line exit codes; SIGTERM in flight (hold, land, outputs written); a real-time flight's
+deadline misses and setpoint latency (printed, ``pytest -s``; only sanity-checked).
+
+Every wait is bounded; every process started here is stopped in a ``finally``. Each test uses
+its own UDP port and its own vehicle name, so that tests (and other runs on the machine) cannot
+talk to each other through Zenoh's peer discovery.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import pytest
+import yaml
+
+from tests.plant_helpers import PlantProcess, free_udp_port
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "mission" / "examples"
+ENV = dict(os.environ, MAVLINK20="1", PYTHONUNBUFFERED="1")
+PY = sys.executable
+REPORT: dict[str, Any] = {}
+
+# A Zenoh subscriber in its own process: records every telemetry/state and telemetry/event
+# sample of one vehicle as a JSON line, writes PATH.ready once the vehicle's liveliness token
+# has answered (so its subscriptions are known to the companion), and exits when its stdin is
+# closed or after DURATION_S.
+OBSERVER = r"""
+import json, sys, threading, time
+import zenoh
+vehicle, path, duration = sys.argv[1], sys.argv[2], float(sys.argv[3])
+cfg = zenoh.Config()
+cfg.insert_json5("mode", '"peer"')
+lock = threading.Lock()
+fh = open(path, "w", buffering=1)
+def recorder(kind):
+    def cb(sample):
+        line = json.dumps({"kind": kind, "rx": time.monotonic(), "data": json.loads(sample.payload.to_string())})
+        with lock:
+            fh.write(line + "\n")
+    return cb
+stop = threading.Event()
+def wait_stdin():
+    sys.stdin.read()
+    stop.set()
+threading.Thread(target=wait_stdin, daemon=True).start()
+with zenoh.open(cfg) as s:
+    subs = [s.declare_subscriber(f"longline/{vehicle}/telemetry/state", recorder("state")),
+            s.declare_subscriber(f"longline/{vehicle}/telemetry/event", recorder("event"))]
+    t_end = time.monotonic() + duration
+    found = False
+    while not found and not stop.is_set() and time.monotonic() < t_end:
+        found = any(r.ok is not None for r in s.liveliness().get(f"longline/{vehicle}/alive", timeout=0.5))
+        if not found:
+            time.sleep(0.1)
+    if found:
+        open(path + ".ready", "w").close()
+        stop.wait(max(0.0, t_end - time.monotonic()))
+    for sub in subs:
+        sub.undeclare()
+with lock:
+    fh.close()
+sys.exit(0 if found else 3)
+"""
+
+
+# ------------------------------------------------------------------------------ helpers
+
+def vehicle_name(request: pytest.FixtureRequest) -> str:
+    return f"t-{request.node.name.replace('[', '-').replace(']', '')}-{uuid.uuid4().hex[:8]}"
+
+
+def wait_until(pred: Callable[[], Any], timeout: float, what: str, diag: Callable[[], str] = lambda: "",
+               period: float = 0.05) -> Any:
+    t_end = time.monotonic() + timeout
+    while True:
+        x = pred()
+        if x:
+            return x
+        if time.monotonic() >= t_end:
+            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}\n{diag()}")
+        time.sleep(period)
+
+
+def cli(*args: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
+    """``longline ARGS`` in its own process."""
+    return subprocess.run([PY, "-m", "longline", *args], capture_output=True, text=True, env=ENV, cwd=ROOT,
+                          timeout=timeout)
+
+
+def tail(path: Path, n: int = 3000) -> str:
+    try:
+        return path.read_text(errors="replace")[-n:]
+    except FileNotFoundError:
+        return f"({path} missing)"
+
+
+class Proc:
+    """A child process with its output in a log file."""
+
+    def __init__(self, name: str, args: list[str], log: Path, stdin: bool = False):
+        self.name, self.log = name, log
+        self._fh = open(log, "w")
+        self.p = subprocess.Popen(args, stdout=self._fh, stderr=subprocess.STDOUT, env=ENV, cwd=ROOT,
+                                  stdin=subprocess.PIPE if stdin else subprocess.DEVNULL)
+
+    def text(self) -> str:
+        return self.log.read_text(errors="replace")
+
+    def alive(self) -> bool:
+        return self.p.poll() is None
+
+    def signal(self, sig: int) -> None:
+        if self.alive():
+            self.p.send_signal(sig)
+
+    def wait(self, timeout: float) -> int:
+        return self.p.wait(timeout)
+
+    def stop(self, timeout: float = 10.0) -> int | None:
+        if self.p.stdin is not None and not self.p.stdin.closed:
+            try:
+                self.p.stdin.close()
+            except OSError:
+                pass
+        if self.alive():
+            self.p.terminate()
+            try:
+                self.p.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.p.kill()
+                self.p.wait(5)
+        self._fh.close()
+        return self.p.returncode
+
+
+class Observer(Proc):
+    """The Zenoh subscriber process (``OBSERVER``); ``poll()`` reads what it recorded so far."""
+
+    def __init__(self, vehicle: str, tmp: Path, duration_s: float = 240.0):
+        self.path = tmp / f"observer-{vehicle}.jsonl"
+        super().__init__("observer", [PY, "-c", OBSERVER, vehicle, str(self.path), str(duration_s)],
+                         tmp / f"observer-{vehicle}.log", stdin=True)
+        self.states: list[dict] = []
+        self.events: list[dict] = []
+        self._off = 0
+        self._partial = b""
+
+    def wait_ready(self, timeout: float = 30.0) -> None:
+        wait_until(lambda: Path(str(self.path) + ".ready").exists() or not self.alive(), timeout,
+                   "the observer to find the companion", lambda: tail(self.log))
+        assert Path(str(self.path) + ".ready").exists(), f"observer gave up:\n{tail(self.log)}"
+
+    def poll(self) -> None:
+        try:
+            with open(self.path, "rb") as fh:
+                fh.seek(self._off)
+                data = fh.read()
+        except FileNotFoundError:
+            return
+        self._off += len(data)
+        lines = (self._partial + data).split(b"\n")
+        self._partial = lines.pop()
+        for ln in lines:
+            if ln.strip():
+                rec = json.loads(ln)
+                (self.states if rec["kind"] == "state" else self.events).append(rec["data"])
+
+    def event_texts(self) -> list[str]:
+        self.poll()
+        return [str(e.get("text")) for e in self.events]
+
+    def has_event(self, text: str) -> bool:
+        return any(text in t for t in self.event_texts())
+
+    def last_state(self) -> dict | None:
+        self.poll()
+        return self.states[-1] if self.states else None
+
+
+class Rig:
+    """Processes of one test; ``close()`` stops every one of them (the test's ``finally``)."""
+
+    def __init__(self, tmp: Path, vehicle: str):
+        self.tmp, self.vehicle = tmp, vehicle
+        self.port = free_udp_port()
+        self.plant: PlantProcess | None = None
+        self.procs: list[Proc] = []
+
+    def start_plant(self, mission: Path, clock: str = "lockstep") -> PlantProcess:
+        from companion.main import plant_config_for
+        from mission.schema import load_mission
+
+        cfg = self.tmp / f"plant-config-{self.port}.json"
+        cfg.write_text(json.dumps(plant_config_for(load_mission(mission))))
+        self.plant = PlantProcess(self.tmp, clock, ["--config", str(cfg)], port=self.port)
+        return self.plant
+
+    def start_companion(self, *extra: str) -> Proc:
+        p = Proc("companion", [PY, "-m", "longline", "companion", "--mavlink", f"udpout://127.0.0.1:{self.port}",
+                               "--vehicle", self.vehicle, *extra], self.tmp / f"companion-{self.vehicle}.log")
+        self.procs.append(p)
+        return p
+
+    def start_proc(self, name: str, longline_args: list[str]) -> Proc:
+        p = Proc(name, [PY, "-m", "longline", *longline_args], self.tmp / f"{name}-{self.vehicle}.log")
+        self.procs.append(p)
+        return p
+
+    def start_observer(self) -> Observer:
+        o = Observer(self.vehicle, self.tmp)
+        self.procs.append(o)
+        return o
+
+    def diag(self) -> str:
+        parts = [f"--- {p.name} ({p.log.name}):\n{tail(p.log)}" for p in self.procs]
+        if self.plant is not None:
+            parts.append(f"--- plant:\n{tail(self.plant.stderr_path)}")
+        return "\n".join(parts)
+
+    def plant_log(self) -> str:
+        return self.plant.log_text() if self.plant is not None else ""
+
+    def close(self) -> None:
+        for p in reversed(self.procs):
+            p.stop()
+        if self.plant is not None:
+            self.plant.stop()
+
+
+@pytest.fixture
+def rig(tmp_path, request):
+    r = Rig(tmp_path, vehicle_name(request))
+    try:
+        yield r
+    finally:
+        r.close()
+
+
+def ok_cli(res: subprocess.CompletedProcess, rig: Rig | None = None) -> str:
+    assert res.returncode == 0, (f"exit {res.returncode}\nstdout: {res.stdout}\nstderr: {res.stderr}\n"
+                                 + (rig.diag() if rig else ""))
+    assert res.stdout.startswith("ok: "), res.stdout
+    return res.stdout
+
+
+def flying(states: list[dict]) -> list[dict]:
+    return [s for s in states if s.get("phase") == "flying" and s.get("t_s") is not None]
+
+
+def plant_event_time_us(log: str, event: str) -> int:
+    """Simulated time of the plant's first event ``event`` (its log line ``[plant t=...s] event``)."""
+    m = re.search(r"\[plant t=(\d+\.\d+)s\] " + re.escape(event), log)
+    assert m is not None, f"no plant event {event!r} in:\n{log[-3000:]}"
+    return int(round(float(m.group(1)) * 1e6))
+
+
+# ------------------------------------------------------------------------------ 1. longline fly
+
+def test_fly_lockstep_lands_and_agrees_with_the_in_process_simulator(tmp_path):
+    from longline import sim
+    from longline.kernel import COLUMNS
+    from mission.schema import load_mission
+
+    path = EXAMPLES / "paper-mass.yaml"
+    out = tmp_path / "fly"
+    t0 = time.monotonic()
+    errf = open(tmp_path / "fly.log", "w")
+    p = subprocess.Popen([PY, "-m", "longline", "fly", str(path), "--out", str(out),
+                          "--port", str(free_udp_port())], stdout=errf, stderr=subprocess.STDOUT, env=ENV, cwd=ROOT)
+    try:
+        m = load_mission(path)
+        r = sim.run(m)  # meanwhile, in process
+        ref = sim.summarize(r)
+        rc = p.wait(150)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait(5)
+        errf.close()
+    wall = time.monotonic() - t0
+    log_text = (tmp_path / "fly.log").read_text()
+    assert rc == 0, log_text[-3000:] + tail(out / "plant.log")
+    s = json.loads((out / "summary.json").read_text())
+    REPORT["fly_wall_s"] = wall
+    print(f"\nlongline fly paper-mass: {wall:.1f} s wall for {s['sim_time_s']:.1f} s simulated; "
+          f"settle {s['mass_settle_s']} (sim {ref['mass_settle_s']}), landing error {s['landing_error_m']:.4f} m")
+    assert s["status"] == "completed" and s["stable"]
+    assert s["landing_error_m"] < 0.02
+    assert s["locations_visited"] == ref["locations_visited"] == [1, 2, 4, 5, 6, 7, 8]
+    assert len(s["mass_settle_s"]) == len(ref["mass_settle_s"]) == 2
+    for a, b in zip(s["mass_settle_s"], ref["mass_settle_s"]):
+        assert a is not None and b is not None
+        assert abs(a - b) <= 0.2, (s["mass_settle_s"], ref["mass_settle_s"])
+    with open(out / "log.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    c = {n: i for i, n in enumerate(COLUMNS)}
+    fx, fy = float(rows[-1]["load_x_m"]), float(rows[-1]["load_y_m"])
+    sx, sy = float(r.log[-1, c["load_x_m"]]), float(r.log[-1, c["load_y_m"]])
+    assert math.hypot(fx - sx, fy - sy) <= 0.01, ((fx, fy), (sx, sy))
+    assert math.hypot(fx - m.landing.x_m, fy - m.landing.y_m) < 0.02
+    tlog = out / "plant.tlog"
+    assert tlog.is_file() and tlog.stat().st_size > 0
+
+
+# ------------------------------------------------------------------------------ 2. Zenoh flow
+
+def test_zenoh_upload_start_release_mid_flight_and_complete(rig):
+    mission = EXAMPLES / "firefighting.yaml"
+    m0, dump, t_event = 0.095, 0.04, 20.0
+    rig.start_plant(mission)
+    rig.start_companion()
+    obs = rig.start_observer()
+    obs.wait_ready()
+    ok_cli(cli("mission", "upload", str(mission), "--vehicle", rig.vehicle), rig)
+    ok_cli(cli("cmd", "start", "--vehicle", rig.vehicle), rig)
+
+    def at_location_5():
+        s = obs.last_state()
+        return s is not None and s.get("phase") == "flying" and s.get("location") == 5
+
+    wait_until(at_location_5, 60, "location 5", rig.diag)
+    t_cmd = obs.last_state()["t_s"]
+    out = ok_cli(cli("cmd", "release-load", "--vehicle", rig.vehicle, "--amount-kg", "0.02"), rig)
+    assert "release-load accepted" in out
+    wait_until(lambda: obs.has_event("flight finished"), 120, "the flight to finish", rig.diag, period=0.2)
+    assert any("flight finished: completed" in t for t in obs.event_texts()), obs.event_texts()
+    assert any("release-load 0.020 kg (command)" in t for t in obs.event_texts()), obs.event_texts()
+
+    fl = flying(obs.states)
+    t = np.array([s["t_s"] for s in fl])
+    mt = np.array([s["mass_true_kg"] for s in fl], dtype=float)
+    mh = np.array([s["mass_est_kg"] for s in fl], dtype=float)
+    assert np.all(np.diff(t) > 0)
+    assert mt[0] == pytest.approx(m0, abs=1e-6)
+    assert mt[-1] == pytest.approx(m0 - dump - 0.02, abs=1e-6), "both releases, nothing else"
+    drops = [(k + 1, mt[k] - mt[k + 1]) for k in range(len(mt) - 1) if mt[k + 1] != mt[k]]
+    assert len(drops) == 2, drops
+    (k_ev, d_ev), = [(k, d) for k, d in drops if abs(d - dump) < 1e-4]
+    (k_rel, d_rel), = [(k, d) for k, d in drops if abs(d - 0.02) < 1e-4]
+    assert t_event <= t[k_ev] <= t_event + 0.2, "the mission's own event at t = 20 s"
+    assert t[k_rel] >= t_cmd, "the release happened after the command was sent"
+    t_rel = t[k_rel - 1]  # the last sample before the drop: the strictest start of the window
+    m_new = mt[k_rel]
+    k_next = next((k for k, _ in drops if k > k_rel), len(t))
+    t_next = t[k_next] if k_next < len(t) else math.inf
+    assert t_next > t_rel + 2.5, (f"the release (t={t_rel:.2f} s) came too close to the mission's event "
+                                  f"(t={t_next:.2f} s) to judge the estimate: the client took too long")
+    idx = np.arange(len(t))
+    window = (idx >= k_rel) & (t <= t_rel + 2.5)
+    inside = window & (np.abs(mh - m_new) <= 0.02 * m_new)
+    REPORT["release_t_s"] = float(t_rel)
+    assert inside.any(), f"released at t={t_rel:.2f} s: m_hat {mh[window][::5]} never within 2 % of {m_new}"
+    settle = float(t[np.argmax(inside)] - t_rel)
+    print(f"\nrelease commanded at t={t_cmd:.2f} s, effective t={t_rel:.2f} s; m_hat within 2 % after "
+          f"{settle:.2f} s")
+
+
+# ------------------------------------------------------------------------------ 3. telemetry
+
+def test_telemetry_state_at_25_hz_of_vehicle_time_without_gaps(rig):
+    mission = EXAMPLES / "paper-mass.yaml"
+    rig.start_plant(mission)
+    rig.start_companion()
+    obs = rig.start_observer()
+    record = rig.tmp / "monitor.csv"
+    mon = rig.start_proc("monitor", ["monitor", "--vehicle", rig.vehicle, "--duration-s", "150",
+                                     "--record", str(record)])
+    obs.wait_ready()
+    ok_cli(cli("mission", "upload", str(mission), "--vehicle", rig.vehicle), rig)
+    ok_cli(cli("cmd", "start", "--vehicle", rig.vehicle), rig)
+    wait_until(lambda: obs.has_event("flight finished"), 120, "the flight to finish", rig.diag, period=0.2)
+    time.sleep(0.5)
+    mon.signal(signal.SIGINT)
+    try:
+        mon.wait(20)
+    except subprocess.TimeoutExpired:
+        raise AssertionError(f"longline monitor did not stop on SIGINT\n{tail(mon.log)}") from None
+    obs.poll()
+    st = obs.states
+    phases = [s["phase"] for s in st]
+    assert "starting" in phases and "flying" in phases and "landing" in phases, sorted(set(phases))
+    i0 = phases.index("flying")
+    assert i0 > 0 and phases[i0 - 1] == "starting", "subscribed before takeoff"
+    plant = rig.plant_log()
+    t_takeoff_us = plant_event_time_us(plant, "takeoff")
+    t_touchdown_us = plant_event_time_us(plant, "touchdown")
+    tus = np.array([s["t_us"] for s in st], dtype=np.int64)
+    # from the last sample before takeoff to the first at or after touchdown
+    k0 = int(np.nonzero(tus <= t_takeoff_us)[0][-1])
+    k1 = int(np.nonzero(tus >= t_touchdown_us)[0][0])
+    assert phases[k0] == "starting" and phases[k1] == "landing", (phases[k0], phases[k1])
+    d = np.diff(tus[k0:k1 + 1])
+    tail_d = np.diff(tus[k1:])  # after touchdown: the plant runs on the wall clock until disarmed
+    print(f"\ntelemetry/state: {len(st)} samples; takeoff {t_takeoff_us / 1e6:.3f} s .. touchdown "
+          f"{t_touchdown_us / 1e6:.3f} s: {len(d) + 1} samples, steps {sorted(set(d.tolist()))} us; after "
+          f"touchdown (wall clock) steps {sorted(set(tail_d.tolist()))} us")
+    REPORT["state_samples_takeoff_to_touchdown"] = len(d) + 1
+    assert np.all(d == 40000), sorted(set(d.tolist()))
+    fl = flying(st)
+    t_s = np.array([s["t_s"] for s in fl])
+    assert 0.0 <= t_s[0] < 0.04 and t_s[-1] > 45.0, "from the flight's first 40 ms to its end"
+    # t_s (the flight clock of the log row in the sample) against t_us (the sample's stamp): the
+    # row may be one control period (4 ms) older than the stamp, because the companion publishes
+    # when the autopilot's ATTITUDE_QUATERNION of a step has arrived but the load ODOMETRY of the
+    # same step (which runs the control law) has not yet. Strictly they would agree exactly.
+    lag_us = np.array([s["t_us"] for s in fl]) - np.round(t_s * 1e6).astype(np.int64)
+    t0_us = int(lag_us.min())
+    assert set(np.unique(lag_us - t0_us).tolist()) <= {0, 4000}, sorted(set((lag_us - t0_us).tolist()))
+    REPORT["state_rows_one_period_stale"] = int(np.sum(lag_us != t0_us))
+    # longline monitor, a second subscriber process, recorded the same flight
+    with open(record) as fh:
+        rec = [r for r in csv.DictReader(fh) if r["phase"] == "flying"]
+    t_rec = np.array([float(r["t_s"]) for r in rec])
+    print(f"longline monitor recorded {len(rec)} flying samples ({len(fl)} by the observer)")
+    assert len(rec) == len(fl) and np.allclose(t_rec, t_s)
+    print(f"{REPORT['state_rows_one_period_stale']} of {len(fl)} flying samples carry the previous control "
+          "period's row")
+
+
+# ------------------------------------------------------------------------------ 4. companion killed
+
+def test_companion_killed_in_flight_plant_failsafe_lands_with_the_load(rig):
+    mission = EXAMPLES / "paper-mass.yaml"
+    plant = rig.start_plant(mission)
+    comp = rig.start_companion("--mission", str(mission), "--start")
+    # after the mission's own release (0.02 kg at x = 5 m), in the cruise
+    wait_until(lambda: "released 0.020 kg" in rig.plant_log(), 90, "the mission's release", rig.diag)
+    wait_until(lambda: "location 4 -> 5" in comp.text(), 10, "the cruise", rig.diag)
+    time.sleep(0.5)
+    assert comp.alive() and "touchdown" not in rig.plant_log()
+    n_before = len(rig.plant_log())
+    comp.signal(signal.SIGKILL)
+    t_kill = time.monotonic()
+    comp.wait(10)
+    wait_until(lambda: "disarmed after landing" in rig.plant_log()[n_before:], 30,
+               "the plant's failsafe landing", rig.diag, period=0.1)
+    wall = time.monotonic() - t_kill
+    after = rig.plant_log()[n_before:]
+    order = ["lockstep: client silent, running in real time", "failsafe: offboard lost", "failsafe: landing",
+             "touchdown", "disarmed after landing"]
+    pos = [after.find(x) for x in order]
+    assert all(p >= 0 for p in pos) and pos == sorted(pos), after
+    assert "released" not in after, "nothing released by the failsafe"
+    plant.stop()
+    st = plant.stats()
+    print(f"\ncompanion SIGKILL -> plant disarmed after {wall:.1f} s wall; final {st['final']}")
+    REPORT["failsafe_wall_s"] = wall
+    assert wall <= 20.0
+    assert st["final"]["armed"] is False and st["final"]["pinned"] is True
+    assert st["final"]["mode"] == "AUTO.LAND"
+    assert st["final"]["released_kg"] == pytest.approx(0.02, abs=1e-9)
+    assert st["final"]["load_mass_kg"] == pytest.approx(0.085 - 0.02, abs=1e-9), "the load stays attached"
+    assert sum("released" in e for e in st["events"]) == 1
+    assert any("failsafe: offboard lost" in e for e in st["events"])
+
+
+# ------------------------------------------------------------------------------ 5. bad input
+
+def _zsession():
+    import zenoh
+
+    cfg = zenoh.Config()
+    cfg.insert_json5("mode", '"peer"')
+    return zenoh.open(cfg)
+
+
+def _zquery(s: Any, vehicle: str, what: str, payload: bytes | str, timeout: float = 10.0) -> dict:
+    replies = list(s.get(f"longline/{vehicle}/{what}", payload=payload, timeout=timeout))
+    assert len(replies) == 1, f"{len(replies)} replies on {what}"
+    assert replies[0].ok is not None, replies[0].err.payload.to_string()
+    rep = json.loads(replies[0].ok.payload.to_string())
+    assert rep["schema"] == "longline.reply/1" and isinstance(rep["ok"], bool) and isinstance(rep["message"], str)
+    return rep
+
+
+def _mission_json(path: Path, **changes: Any) -> str:
+    d = yaml.safe_load(path.read_text())
+    d.update(changes)
+    return json.dumps(d)
+
+
+def test_bad_missions_and_commands_over_zenoh_are_refused_and_change_nothing(rig):
+    from longline.ops import wait_for_vehicle
+
+    ff = EXAMPLES / "firefighting.yaml"
+    good = EXAMPLES / "paper-mass.yaml"
+    rig.start_plant(good)
+    rig.start_companion()
+    v = rig.vehicle
+    with _zsession() as s:
+        wait_for_vehicle(s, v, 30)
+
+        def status() -> str:
+            rep = _zquery(s, v, "cmd", '{"cmd": "status"}')
+            assert rep["ok"], rep
+            return rep["message"]
+
+        wait_until(lambda: "phase=idle" in status(), 30, "the companion to connect", rig.diag, period=0.2)
+        ground_nomission = [
+            ("cmd", '{"cmd": "start"}', ["start refused", "no mission"]),
+            ("cmd", '{"cmd": "release-load", "amount_kg": 0.02}', ["release-load refused", "idle", "not flying"]),
+        ]
+        bad_missions = [
+            ("mission", b'{"schema": "longline.mission/1", "name": ', ["not valid JSON/YAML"]),
+            ("mission", b"name: [unclosed\n  - x: {", ["not valid JSON/YAML"]),
+            ("mission", b"\xff\xfe\x00", ["not UTF-8"]),
+            ("mission", b"", ["empty"]),
+            ("mission", b"- 1\n- 2\n", ["mapping"]),
+            ("mission", _mission_json(ff, colour="red"), ["colour", "Extra inputs are not permitted"]),
+            ("mission", _mission_json(ff, events=[{"at_time_s": 20.0, "mass_change_kg": 0.01}]),
+             ["events.0.mass_change_kg", "only releases"]),
+        ]
+        bad_cmds = [
+            ("cmd", b'{"cmd": "start"', ["bad command", "not valid JSON"]),
+            ("cmd", b'{"cmd": "jump"}', ["unknown command", "'jump'"]),
+            ("cmd", b"jump", ["unknown command", "'jump'"]),
+            ("cmd", b'{"cmd": 3}', ['string field "cmd"']),
+            ("cmd", b'{"cmd": "status", "speed": 1}', ["unknown command field", "speed"]),
+            ("cmd", b"", ["empty command"]),
+            ("cmd", '{"cmd": "release-load", "amount_kg": 0.02}', ["release-load refused", "not flying"]),
+        ]
+
+        def refused(cases, same: Callable[[str, str], bool] = lambda a, b: a == b) -> None:
+            for what, payload, words in cases:
+                before = status()
+                rep = _zquery(s, v, what, payload)
+                after = status()
+                assert rep["ok"] is False, (payload, rep)
+                for w in words:
+                    assert w in rep["message"], (payload, w, rep["message"])
+                assert same(before, after), (payload, before, after)
+
+        s0 = status()
+        assert s0.startswith("phase=idle mission=None"), s0
+        refused(ground_nomission)
+        refused(bad_missions)
+        assert status() == s0, "no bad mission was taken"
+        rep = _zquery(s, v, "mission", _mission_json(good))
+        assert rep["ok"], rep
+        s1 = status()
+        assert "mission=paper-mass" in s1
+        refused(bad_missions)  # the uploaded mission stays
+        refused(bad_cmds)
+        assert status() == s1
+
+        # the command-line client sees the same state
+        res = cli("cmd", "status", "--vehicle", v)
+        assert res.returncode == 0 and "phase=idle mission=paper-mass" in res.stdout, res
+
+        rep = _zquery(s, v, "cmd", '{"cmd": "start"}')
+        assert rep["ok"], rep
+        wait_until(lambda: "phase=flying" in status() and "location=1" in status(), 30, "flying", rig.diag,
+                   period=0.1)
+
+        def same_flight(a: str, b: str) -> bool:
+            return all(x in a and x in b for x in ("phase=flying", "mission=paper-mass", "armed=True"))
+
+        in_flight = [
+            ("mission", _mission_json(ff), ["mission refused", "flying", "cannot be replaced in flight"]),
+            ("mission", _mission_json(good), ["mission refused", "in flight"]),
+            ("cmd", '{"cmd": "start"}', ["start refused", "already flying"]),
+            ("cmd", '{"cmd": "release-load", "amount_kg": -0.01}', ["amount_kg must be a positive number"]),
+            ("cmd", '{"cmd": "release-load", "amount_kg": "0.01"}', ["amount_kg must be a positive number"]),
+            ("cmd", '{"cmd": "release-load", "amount_kg": 0}', ["amount_kg must be a positive number"]),
+        ]
+        refused(in_flight, same_flight)
+        assert "released" not in rig.plant_log(), "no bad request released anything"
+        assert "mission=paper-mass" in status()
+
+
+def test_command_line_exit_codes(tmp_path):
+    t0 = time.monotonic()
+    res = cli("cmd", "start", "--vehicle", f"nobody-{uuid.uuid4().hex[:8]}", "--timeout-s", "1", timeout=30)
+    assert res.returncode == 3, res
+    assert "no companion" in res.stderr, res.stderr
+    assert time.monotonic() - t0 < 20
+    res = cli("companion", "--mavlink", "tcp://x", "--vehicle", f"t-exit-{uuid.uuid4().hex[:8]}", timeout=30)
+    assert res.returncode == 2, res
+    assert "--mavlink" in res.stderr, res.stderr
+    res = cli("companion", "--mavlink", f"udpout://127.0.0.1:{free_udp_port()}", "--zenoh", "notanendpoint",
+              "--vehicle", f"t-exit-{uuid.uuid4().hex[:8]}", timeout=30)
+    assert res.returncode == 2, res
+    assert "notanendpoint" in res.stderr, res.stderr
+
+
+# ------------------------------------------------------------------------------ 6. SIGTERM
+
+def test_sigterm_in_flight_holds_lands_and_writes_the_outputs(rig, tmp_path):
+    mission = EXAMPLES / "paper-mass.yaml"
+    out = tmp_path / "out"
+    rig.start_plant(mission)
+    comp = rig.start_companion("--mission", str(mission), "--start", "--out", str(out))
+    wait_until(lambda: "location 4 -> 5" in comp.text(), 90, "the cruise", rig.diag)
+    time.sleep(0.5)
+    n_before = len(rig.plant_log())
+    comp.signal(signal.SIGTERM)
+    t0 = time.monotonic()
+    try:
+        rc = comp.wait(30)
+    except subprocess.TimeoutExpired:
+        raise AssertionError(f"the companion did not exit within 30 s of SIGTERM\n{rig.diag()}") from None
+    exit_wall = time.monotonic() - t0
+    wait_until(lambda: "disarmed after landing" in rig.plant_log()[n_before:], 30, "the landing", rig.diag,
+               period=0.1)
+    after = rig.plant_log()[n_before:]
+    pos = [after.find(x) for x in ("mode AUTO.LOITER", "landing", "touchdown", "disarmed after landing")]
+    assert all(p >= 0 for p in pos) and pos == sorted(pos), after
+    assert "failsafe" not in after, "the companion asked for the landing itself"
+    text = comp.text()
+    assert "stopped (signal): hold, then land" in text and "landing (stopped (signal))" in text, text[-2000:]
+    print(f"\nSIGTERM -> companion exited {rc} after {exit_wall:.1f} s wall")
+    assert rc in (0, 1), "exited by itself (1: the flight was aborted), not by the signal"
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "aborted" and s["harness"] == "mavlink"
+    assert 4 in s["locations_visited"] and s["final_location"] == 5
+    with open(out / "log.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) > 10 and float(rows[-1]["t_s"]) == pytest.approx(s["sim_time_s"], abs=1e-6)
+    assert (out / "plots.png").stat().st_size > 0
+
+
+# ------------------------------------------------------------------------------ 7. real time
+
+def test_realtime_flight_deadline_misses_and_setpoint_latency(rig, tmp_path):
+    mission = EXAMPLES / "paper-velocity.yaml"
+    out = tmp_path / "out"
+    plant = rig.start_plant(mission, clock="realtime")
+    comp = rig.start_companion("--mission", str(mission), "--start", "--exit-when-done", "--out", str(out))
+    try:
+        rc = comp.wait(90)
+    except subprocess.TimeoutExpired:
+        raise AssertionError(f"the real-time flight did not end within 90 s\n{rig.diag()}") from None
+    plant.stop()
+    st = plant.stats()
+    s = json.loads((out / "summary.json").read_text())
+    fig = {"deadline_misses": s["deadline_misses"], "control_periods": s["control_periods"],
+           "miss_fraction": s["deadline_misses"] / max(1, s["control_periods"]),
+           "setpoint_latency_us_p50": st["setpoint_latency_us_p50"],
+           "setpoint_latency_us_p99": st["setpoint_latency_us_p99"],
+           "realtime_overruns": st["realtime_overruns"], "rx_setpoints": st["rx_setpoints"],
+           "sim_time_s": s["sim_time_s"], "status": s["status"], "stable": s["stable"]}
+    REPORT["realtime"] = fig
+    print("\nrealtime 250 Hz:", json.dumps(fig))
+    assert rc == 0, rig.diag()
+    assert s["status"] == "completed" and s["stable"]
+    assert s["control_periods"] >= 0.5 * 250 * s["sim_time_s"]
+    assert fig["miss_fraction"] < 0.2
+    assert 0 < st["setpoint_latency_us_p50"] < 20_000 and st["setpoint_latency_us_p99"] < 200_000
