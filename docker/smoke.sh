@@ -67,7 +67,7 @@ until status | grep -q "phase=idle"; do deadline $(( t_fly + 300 )) "companion n
 longline mission upload mission/examples/paper-mass.yaml --vehicle "$vehicle" --zenoh "$zenoh"
 longline cmd start --vehicle "$vehicle" --zenoh "$zenoh"
 t2=$(date +%s)
-until status | grep -q "location=2"; do deadline $(( t2 + 60 )) "second flight did not lift off"; sleep 1; done
+until status | grep -Eq "phase=flying .*location=[2-5]"; do deadline $(( t2 + 60 )) "second flight did not lift off"; sleep 1; done
 docker network disconnect "${project}_default" "$("${compose[@]}" ps -q companion)"
 say "companion disconnected in flight"
 until "${compose[@]}" logs --no-color plant 2>/dev/null | grep -q "disarmed after landing.*" && \
