@@ -204,6 +204,7 @@ class Companion:
 
     # ---------------------------------------------------------------- phases
     def _begin_start(self) -> None:
+        self.link.pending.clear()  # acknowledgements of an earlier flight say nothing about this one
         self.phase = "starting"
         self._offboard_ack = False
         self.cst = None

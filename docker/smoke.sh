@@ -17,7 +17,7 @@ project=${SMOKE_PROJECT:-longline-smoke}
 vehicle=smoke1
 zenoh=tcp/127.0.0.1:${SMOKE_ZENOH_PORT:-7447}
 compose=("${compose_bin[@]}" -p "$project" -f "$here/docker/compose.yaml" --env-file "$here/docker/local.env")
-export VEHICLE=$vehicle PLANT_CLOCK=${PLANT_CLOCK:-realtime}
+export VEHICLE=$vehicle PLANT_CLOCK=${PLANT_CLOCK:-lockstep}
 say() { printf '[smoke %5ss] %s\n' "$(( $(date +%s) - t_start ))" "$*"; }
 t_start=$(date +%s)
 deadline() { [ "$(date +%s)" -lt "$1" ] || { say "FAIL: $2"; exit 1; }; }
