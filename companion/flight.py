@@ -400,7 +400,8 @@ class Companion:
         pend = self.link.pending
         if not view.armed:
             pc = pend.get(M.MAV_CMD_COMPONENT_ARM_DISARM)
-            if pc is None or pc.result not in (None, M.MAV_RESULT_ACCEPTED):
+            stale = pc is not None and pc.result == M.MAV_RESULT_ACCEPTED and time.monotonic() - pc.sent_wall > 1.5
+            if pc is None or stale or pc.result not in (None, M.MAV_RESULT_ACCEPTED):
                 if pc is not None and pc.result is not None:
                     self.event("error", f"arming refused (MAV_RESULT {pc.result}); retrying")
                 self.link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)

@@ -122,7 +122,8 @@ def arm(st: VehicleState, on: bool, force: bool = False) -> tuple[VehicleState, 
             return st, True, "already armed"
         if not st.pinned and not force:
             return st, False, "arming denied: not on the ground"
-        return replace(st, armed=True), True, "armed"
+        # a new flight: the last touchdown no longer counts for the auto-disarm
+        return replace(st, armed=True, landed_at_us=-1), True, "armed"
     if not st.armed:
         return st, True, "already disarmed"
     if not st.pinned and not force:

@@ -944,3 +944,31 @@ def test_non_finite_command_params_are_answered(plants):
             or results["REQUEST_MESSAGE id=inf"] not in (UNSUPPORTED, None):
         violations.add("a non-finite message id not UNSUPPORTED")
     assert not violations, (sorted(violations), results)
+
+
+def test_rearming_after_a_landing_is_not_undone_by_the_auto_disarm():
+    """A second flight: arming after a touchdown must not trip the old touchdown's auto-disarm."""
+    from sitl_plant import autopilot as ap
+    from sitl_plant.params import AutopilotParams, VehicleModeParams, VehicleParams, attitude_const, plant_const
+
+    vp = VehicleParams()
+    c = ap.Consts(plant_const(vp), attitude_const(AutopilotParams(), vp), VehicleModeParams(), 1000)
+    st = ap.initial(c, 0.085)
+    st, _, _ = ap.arm(st, True)
+    st = ap.set_setpoint(st, ap.Setpoint((1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 6.0, st.t_us))
+    st, _, _ = ap.set_mode(st, ap.MODE_OFFBOARD, c)
+    for _ in range(500):
+        st = ap.set_setpoint(st, ap.Setpoint((1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 6.0, st.t_us))
+        st, _ = ap.step(st, c)
+    st, ok, _ = ap.land(st, c)
+    for _ in range(60000):
+        st, _ = ap.step(st, c)
+        if not st.armed:
+            break
+    assert not st.armed and st.pinned
+    st, ok, _ = ap.arm(st, True)
+    assert ok
+    for _ in range(100):
+        st, ev = ap.step(st, c)
+        assert "disarmed after landing" not in ev
+    assert st.armed
