@@ -39,6 +39,7 @@ from longline import vec as v
 from mission.schema import Mission
 
 HEARTBEAT_LOSS_S = 3.0
+START_TOLERANCE_M = 0.5  # the load must rest this close (horizontally) to the mission's start
 #: log columns published in every telemetry/state sample (None until flying)
 STATE_FIELDS = ("t_s", "load_x_m", "load_y_m", "load_z_m", "load_vx_m_s", "load_vy_m_s", "load_vz_m_s",
                 "quad_x_m", "quad_y_m", "quad_z_m", "ref_x_m", "ref_y_m", "ref_z_m", "q_x", "q_y", "q_z",
@@ -159,6 +160,14 @@ class Companion:
                 raise RequestError("start refused: autopilot not healthy (pre-arm check)")
             if self.max_thrust_n is None:
                 raise RequestError(f"start refused: {self.profile.thrust_param} not read yet")
+            p_l = self.link.view.p_l
+            st = self.mission.start
+            if p_l is None:
+                raise RequestError("start refused: no load position from the autopilot yet")
+            off = math.hypot(p_l[0] - st.x_m, p_l[1] - st.y_m)
+            if off > START_TOLERANCE_M:
+                raise RequestError(f"start refused: the load is {off:.2f} m from the mission's start point "
+                                   f"({st.x_m:g}, {st.y_m:g}); upload a mission that starts where it is")
             if not self.params_verified():
                 raise RequestError("start refused: required autopilot parameters not verified "
                                    f"({', '.join(n for n, _, _ in self.profile.required_params)})")

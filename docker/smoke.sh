@@ -64,7 +64,12 @@ PY
 
 # failure case: the companion loses its network mid-flight; the plant's failsafe lands
 until status | grep -q "phase=idle"; do deadline $(( t_fly + 300 )) "companion not idle"; sleep 2; done
-longline mission upload mission/examples/paper-mass.yaml --vehicle "$vehicle" --zenoh "$zenoh"
+# the way back: from the landing point (x = 10 m) to the start
+back=$(mktemp --suffix=.yaml)
+sed -e 's/^name: paper-mass/name: paper-mass-back/' \
+    -e 's/^start: .*/start: {x_m: 10.0, y_m: 0.0, z_m: 0.0}/' \
+    -e 's/^landing_point: .*/landing_point: {x_m: 0.0, y_m: 0.0, z_m: 0.0}/' mission/examples/paper-mass.yaml > "$back"
+longline mission upload "$back" --vehicle "$vehicle" --zenoh "$zenoh"
 longline cmd start --vehicle "$vehicle" --zenoh "$zenoh"
 t2=$(date +%s)
 until status | grep -Eq "phase=flying .*location=[2-5]"; do deadline $(( t2 + 60 )) "second flight did not lift off"; sleep 1; done
