@@ -394,7 +394,7 @@ class PlantServer:
             if iv > 0 and t >= self.next_due[mid]:
                 self.send_stream(mid)
                 nd = self.next_due[mid] + iv
-                self.next_due[mid] = nd if nd > t else t + iv
+                self.next_due[mid] = nd if nd > t else (t // iv + 1) * iv
 
     # ------------------------------------------------------------------ input
     def poll(self, timeout: float) -> None:
@@ -597,7 +597,10 @@ class PlantServer:
                 self.interval_us[mid] = 0
             else:
                 self.interval_us[mid] = max(1000, int(p[1]))
-            self.next_due[mid] = self.st.t_us
+            iv = self.interval_us[mid]
+            # streams at the same rate go out in the same physics step (aligned phases), so a
+            # client combining them sees one instant
+            self.next_due[mid] = -(-self.st.t_us // iv) * iv if iv > 0 else self.st.t_us
             self._ack(lk, addr, msg, ok_)
         elif cmd == M.MAV_CMD_REQUEST_MESSAGE:
             mid = int(p[0]) if math.isfinite(raw[0]) else -1
