@@ -39,7 +39,11 @@ from longline import vec as v
 from mission.schema import Mission
 
 HEARTBEAT_LOSS_S = 3.0
-START_TOLERANCE_M = 0.5  # the load must rest this close (horizontally) to the mission's start
+START_TOLERANCE_M = 0.5
+#: the paper's law with Table 3 gains and our derivative filters loses the cable loop below
+#: ~0.045 kg (measured: docs/control.md); releases must leave at least this much
+MIN_FLYABLE_LOAD_KG = 0.05
+LANDING_TIMEOUT_S = 60.0  # vehicle time from the land command to the disarm  # the load must rest this close (horizontally) to the mission's start
 #: log columns published in every telemetry/state sample (None until flying)
 STATE_FIELDS = ("t_s", "load_x_m", "load_y_m", "load_z_m", "load_vx_m_s", "load_vy_m_s", "load_vz_m_s",
                 "quad_x_m", "quad_y_m", "quad_z_m", "ref_x_m", "ref_y_m", "ref_z_m", "q_x", "q_y", "q_z",
@@ -62,10 +66,16 @@ class Request:
 
 def mission_for_mavlink(m: Mission) -> None:
     """Refuse what a MAVLink flight cannot do (raises ``RequestError`` naming the field)."""
+    left = m.vehicle.load_mass_kg
     for i, ev in enumerate(m.events):
         if ev.mass_change_kg >= 0.0:
             raise RequestError(f"events.{i}.mass_change_kg: only releases (negative changes) can be "
                                "flown over MAVLink (MAV_CMD_DO_GRIPPER)")
+        left += ev.mass_change_kg
+    if left < MIN_FLYABLE_LOAD_KG:
+        raise RequestError(f"events: the releases leave {left:.3f} kg of the vehicle.load_mass_kg "
+                           f"{m.vehicle.load_mass_kg} kg, below the flyable minimum {MIN_FLYABLE_LOAD_KG} kg "
+                           "(docs/control.md)")
 
 
 class Companion:
@@ -99,6 +109,8 @@ class Companion:
         self.abort_land_at: float | None = None
         self._stop = False
         self.autostart = False  # start the mission as soon as the autopilot is ready
+        self._landing_since_us: int | None = None
+        self._last_sp = None
         self._last_hb_sent = 0.0
         self._last_state_pub_us = -10**12
         self._offboard_ack = False
@@ -177,10 +189,16 @@ class Companion:
             if self.phase != "flying":
                 raise RequestError(f"release-load refused: the vehicle is {self.phase}, not flying")
             amount = args.get("amount_kg")
-            if amount is not None and not (isinstance(amount, (int, float)) and math.isfinite(amount)
-                                           and amount > 0):
+            if amount is None:
+                raise RequestError("release-load refused: give amount_kg (the mass to drop)")
+            if isinstance(amount, bool) or not isinstance(amount, (int, float)) or not (
+                    math.isfinite(amount) and amount > 0):
                 raise RequestError("release-load refused: amount_kg must be a positive number")
-            self._release(float(amount) if amount is not None else 0.0, "command")
+            left = self.cst.m_hat - float(amount) if self.cst is not None else math.nan
+            if not left >= MIN_FLYABLE_LOAD_KG:
+                raise RequestError(f"release-load refused: would leave about {left:.3f} kg (estimate), below "
+                                   f"the flyable minimum {MIN_FLYABLE_LOAD_KG} kg (docs/control.md)")
+            self._release(float(amount), "command")
             return "release-load accepted"
         if cmd == "abort":
             if self.phase not in ("starting", "flying"):
@@ -233,12 +251,14 @@ class Companion:
             self.link.command(M.MAV_CMD_DO_SET_MODE, 1, *self.profile.land_mode)
         self.landing_cmd_sent = True
         self.phase = "landing"
+        self._landing_since_us = self._stamp_us()
         self.event("phase", f"landing ({why})")
 
     def _abort(self, why: str) -> None:
         self.link.command(M.MAV_CMD_DO_SET_MODE, 1, *self.profile.hold_mode)
         self.phase = "landing"
-        self.status = "aborted"
+        self._landing_since_us = self._stamp_us()
+        self.status = "diverged" if self.status == "diverged" else "aborted"
         self.abort_land_at = time.monotonic() + ABORT_HOLD_S
         self.event("phase", f"{why}: hold, then land")
 
@@ -312,7 +332,15 @@ class Companion:
             if not view.armed and self.landing_cmd_sent and self._stamp_us() > 0:
                 self.event("phase", "landed and disarmed")
                 self._complete()
-        self._publish_state()
+            elif self._landing_since_us is not None and (
+                    self._stamp_us() - self._landing_since_us) / 1e6 > LANDING_TIMEOUT_S:
+                self.status = "landing-timeout"
+                self.event("error", f"no disarm {LANDING_TIMEOUT_S:g} s after the land command")
+                self._complete()
+            else:
+                self._keepalive()
+        if self.phase != "flying":
+            self._publish_state(self._stamp_us())
 
     def _connected(self) -> None:
         self.phase = "idle"
@@ -392,12 +420,14 @@ class Companion:
         else:
             self.ctrl_periods += 1
             if dt > 1.5 * dt_c:
-                self.deadline_misses += 1
+                self.deadline_misses += int(round(dt / dt_c)) - 1  # periods lost
         self.t_ctrl_us = t_us
         self.cst, sp, dg = companion_step(self.cst, meas, dt, su.cc)
         self._send(t_us, sp)
         self._log_row(t_us, meas, sp, dg)
         self._mission_logic(t_us, meas, dg)
+        self._safety(dg)
+        self._publish_state(t_us)
 
     def _starting_step(self, meas: Measurement, t_us: int, dt_c: float) -> None:
         """Stream the at-rest setpoint; arm; switch to offboard once armed."""
@@ -421,7 +451,30 @@ class Companion:
         elif pc.result == M.MAV_RESULT_ACCEPTED:
             self.phase = "flying"  # the next state is the flight's t = 0
 
+    def _keepalive(self) -> None:
+        """While the autopilot lands, answer each new state with the last setpoint (it ignores it
+        outside offboard) so that a lockstep plant keeps its clock on the vehicle's stamps."""
+        link = self.link
+        if self._last_sp is None or not link.new_load or self._commands_pending():
+            return
+        link.new_load = False
+        t_us = link.view.load_t_us
+        if t_us > self.t_ctrl_us:
+            self.t_ctrl_us = t_us
+            self._send(t_us, self._last_sp)
+
+    def _safety(self, dg: Any) -> None:
+        """Abort (hold, then land) when the flight leaves the envelope `summarize` calls stable."""
+        row = self.rows[-1]
+        lim = self.mission.sim.stable_max_load_err_m
+        if self.phase == "flying" and (row[K.C_EP] > lim or row[K.C_PSIQ] > 0.5):
+            self.status = "diverged"
+            self.event("error", f"load position error {row[K.C_EP]:.2f} m / psi_q {row[K.C_PSIQ]:.2f} out of "
+                                "bounds: aborting")
+            self._abort("safety")
+
     def _send(self, t_us: int, sp: Any) -> None:
+        self._last_sp = sp
         thrust01 = min(1.0, max(0.0, sp.thrust_n / self.max_thrust_n))
         self.link.send_setpoint(t_us // 1000, sp.quat_d, sp.w_qd, thrust01)
 
@@ -523,14 +576,13 @@ class Companion:
         from longline.sim import write_log_csv
         from longline.plots import figure5
 
-        write_log_csv(self._sim_result, out / "log.csv")
+        write_log_csv(self._sim_result, out / "log.csv", row_rate_hz=1.0 / (self.setup.dt_s * self.setup.ratio))
         (out / "summary.json").write_text(json.dumps(self.result, indent=2) + "\n")
         figure5([(self.mission.name, self._log_array)], out / "plots.png", title=f"{self.mission.name} (MAVLink)")
 
-    def _publish_state(self) -> None:
+    def _publish_state(self, t: int) -> None:
         if self.bus is None:
             return
-        t = self._stamp_us()
         if t - self._last_state_pub_us < self.bus.state_period_us:
             return
         self._last_state_pub_us = t

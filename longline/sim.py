@@ -168,9 +168,11 @@ def summarize(r: SimResult) -> dict[str, Any]:
     }
 
 
-def write_log_csv(r: SimResult, path: Path) -> None:
-    """Write the log decimated to ``sim.log_rate_hz`` (always keeping the last row)."""
-    every = max(1, int(round(r.mission.sim.physics_rate_hz / r.mission.sim.log_rate_hz)))
+def write_log_csv(r: SimResult, path: Path, row_rate_hz: float | None = None) -> None:
+    """Write the log decimated to ``sim.log_rate_hz`` (always keeping the last row); the log's
+    rows come at ``row_rate_hz`` (default: the physics rate)."""
+    rate = row_rate_hz or r.mission.sim.physics_rate_hz
+    every = max(1, int(round(rate / r.mission.sim.log_rate_hz)))
     idx = np.arange(0, len(r.log), every)
     if len(r.log) and idx[-1] != len(r.log) - 1:
         idx = np.append(idx, len(r.log) - 1)

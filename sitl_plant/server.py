@@ -249,6 +249,7 @@ class PlantServer:
         self._last_setpoint_wall = time.monotonic()
         self._statustext_budget = (0.0, 0)
         self._lockstep_realtime = False
+        self._sent_at: dict[int, int] = {}
         for mid in REQUESTABLE:  # load the compiled helpers the telemetry uses before serving
             self.make(mid)
 
@@ -377,6 +378,8 @@ class PlantServer:
             self.send(LOAD_COMP, mavlink.MAVLink_named_value_float_message(t_ms, name, val))
 
     def send_stream(self, mid: int, dest=None) -> None:
+        if dest is None:
+            self._sent_at[mid] = self.st.t_us
         if mid == mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT:
             self._send_named_values()
             return
@@ -423,7 +426,7 @@ class PlantServer:
             parser.robust_parsing = True
             peer = lk.peers[addr] = Peer(parser, now)
             if self.clock.mode == "lockstep":
-                self._send_bundle()
+                self._send_bundle(force=True)
         peer.last_rx = now
         try:
             msgs = peer.parser.parse_buffer(data) or []
@@ -671,9 +674,12 @@ class PlantServer:
                 self._running = False
                 return
 
-    def _send_bundle(self) -> None:
+    def _send_bundle(self, force: bool = False) -> None:
+        """The lockstep state bundle; a message already sent at this instant is not repeated
+        (unless ``force``: the once-a-second re-send while no client answers)."""
         for mid in LOCKSTEP_BUNDLE:
-            self.send_stream(mid)
+            if force or self._sent_at.get(mid) != self.st.t_us:
+                self.send_stream(mid)
 
     def stop(self, *_: Any) -> None:
         self._running = False
@@ -743,7 +749,7 @@ class PlantServer:
                 if now - self._last_setpoint_wall >= 1.0:  # idle: what a client needs to start
                     for mid in IDLE_STREAMS:
                         self.send_stream(mid)
-                    self._send_bundle()
+                    self._send_bundle(force=True)
             self._housekeeping()
 
     def close(self) -> None:
