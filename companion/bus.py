@@ -137,13 +137,34 @@ class ZenohBus:
         self.pub_state = s.declare_publisher(f"{self.prefix}/telemetry/state")
         self.pub_event = s.declare_publisher(f"{self.prefix}/telemetry/event",
                                              congestion_control=zenoh.CongestionControl.BLOCK)
-        self._entities = [self.pub_state, self.pub_event,
+        comp = self.companion
+        if comp is not None and comp.link.load_source == "zenoh":
+            self._entities.append(s.declare_subscriber(comp.load_key, self._on_load))
+            self.log(f"[companion] load source: zenoh key {comp.load_key}")
+        self._entities += [self.pub_state, self.pub_event,
                           s.liveliness().declare_token(f"{self.prefix}/alive"),
                           s.declare_queryable(f"{self.prefix}/mission", self._on_mission),
                           s.declare_queryable(f"{self.prefix}/cmd", self._on_cmd)]
         self.log(f"[companion] zenoh node up: {self.prefix}/...")
 
     # callbacks on Zenoh's threads ------------------------------------------------
+    def _on_load(self, sample: Any) -> None:
+        """``longline.load/1``: ``{"t_us": int, "p_ned_m": [n, e, d], "v_ned_m_s": [...]}``."""
+        from longline import frames
+
+        try:
+            d = json.loads(sample.payload.to_string())
+            p, vel, t_us = d["p_ned_m"], d["v_ned_m_s"], int(d["t_us"])
+            if len(p) != 3 or len(vel) != 3 or not all(isinstance(x, (int, float)) and x == x for x in (*p, *vel)):
+                raise ValueError("p_ned_m and v_ned_m_s need 3 finite numbers")
+        except (ValueError, KeyError, TypeError) as e:
+            self.dropped += 1
+            if self.dropped in (1, 10, 100, 1000):
+                self.log(f"[companion] bad load sample dropped ({self.dropped}): {e}")
+            return
+        self.companion.load_samples.put((t_us, frames.world_from_ned(tuple(map(float, p))),
+                                         frames.world_from_ned(tuple(map(float, vel)))))
+
     def _on_mission(self, query: Any) -> None:
         from mission.schema import MissionError
 

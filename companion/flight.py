@@ -82,9 +82,12 @@ class Companion:
     def __init__(self, link: MavlinkLink, vehicle: str, profile: str = "longline",
                  rate_hz: float | None = None, out_dir: Path | None = None,
                  bus: Any = None, exit_when_done: bool = False,
-                 log: Callable[[str], None] | None = None):
+                 log: Callable[[str], None] | None = None, load_rate_hz: float | None = None,
+                 load_key: str | None = None):
         self.link = link
         self.vehicle = vehicle
+        self.load_rate_hz = load_rate_hz
+        self.load_key = load_key or f"longline/{vehicle}/load"
         self.profile: Profile = PROFILES[profile]
         self.rate_hz = rate_hz
         self.out_dir = out_dir
@@ -110,6 +113,9 @@ class Companion:
         self._stop = False
         self.autostart = False  # start the mission as soon as the autopilot is ready
         self._landing_since_us: int | None = None
+        self._report_t = -1
+        self._est = None
+        self.load_samples: queue.Queue = queue.Queue()  # Zenoh load source -> control loop
         self._last_sp = None
         self._last_hb_sent = 0.0
         self._last_state_pub_us = -10**12
@@ -324,6 +330,8 @@ class Companion:
                 and self.max_thrust_n is not None and self.params_verified()):
             self.autostart = False
             self._begin_start()
+        while not self.load_samples.empty():
+            self.link.external_load(*self.load_samples.get_nowait())
         if self.phase in ("starting", "flying"):
             self._control()
         if self.phase == "landing":
@@ -345,9 +353,12 @@ class Companion:
     def _connected(self) -> None:
         self.phase = "idle"
         rate = self.rate_hz or (self.mission.companion.rate_hz if self.mission else 250.0)
-        for mid in (M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
-                    M.MAVLINK_MSG_ID_ODOMETRY):
+        for mid in (M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED):
             self.link.set_interval(mid, rate)
+        if self.link.load_source == "odometry":
+            load_rate = self.load_rate_hz or rate
+            self.link.set_interval(M.MAVLINK_MSG_ID_ODOMETRY, load_rate)
+            self.link.trigger_on_position = load_rate < 0.99 * rate
         self.link.set_interval(M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT, 50.0)
         self.link.request_param(self.profile.thrust_param)
         for name, _, _ in self.profile.required_params:
@@ -379,16 +390,52 @@ class Companion:
 
     # ---------------------------------------------------------------- control
     def _measure(self) -> Measurement | None:
-        view = self.link.view
+        """The measurement for the latest quad state. With a load source at the control rate the
+        load report is as fresh as the quad's; with a low-rate one (ArduPilot's payload at 10 Hz,
+        a Zenoh key, ODOMETRY asked for below the control rate) the cable is estimated between
+        reports: from the last report's cable direction and rate (against the quad state of the
+        same instant) the cable equation ω̇_c = q × u / (m_q l) (eq 12) is integrated forward
+        with u = f R e3 from the last thrust sent and the measured attitude, and the load is put
+        a cable length below the current quad (docs/companion.md)."""
+        view, link = self.link.view, self.link
         if None in (view.p_l, view.p_q, view.quat):
             return None
-        d = v.sub(view.p_q, view.p_l)
+        if not link.trigger_on_position or abs(view.pos_t_us - view.load_t_us) <= 1000:
+            return self._cable(view.p_l, view.v_l, view.p_q, view.v_q, view.quat)
+        if self._report_t != view.load_t_us:
+            quad = link.quad_at(view.load_t_us)
+            if quad is None:
+                return None
+            rep = self._cable(view.p_l, view.v_l, quad[0], quad[1], view.quat)
+            if rep is None:
+                return None
+            self._report_t = view.load_t_us
+            self._est = (rep.q, rep.w_c, view.load_t_us)
+        q, w, t_e = self._est
+        model = self.mission.companion.model
+        f = self._last_sp.thrust_n if self._last_sp is not None else 0.0
+        b3 = v.mat_col(v.quat_to_mat(view.quat), 2)
+        k = 1.0 / (model.quad_mass_kg * model.cable_length_m)
+        while t_e < view.pos_t_us:  # ≤ 1 ms Euler steps of eqs (1) and (12)
+            h = min(1000, view.pos_t_us - t_e) / 1e6
+            w = v.proj_perp(q, v.axpy(h * k * f, v.cross(q, b3), w))
+            q = v.normalize(v.axpy(h, v.cross(w, q), q))
+            t_e += int(h * 1e6)
+        self._est = (q, w, t_e)
+        length = model.cable_length_m
+        p_l = v.axpy(-length, q, view.p_q)
+        v_l = v.axpy(-length, v.cross(w, q), view.v_q)
+        return Measurement(p_l, v_l, q, w, view.quat)
+
+    @staticmethod
+    def _cable(p_l, v_l, p_q, v_q, quat) -> Measurement | None:
+        d = v.sub(p_q, p_l)
         n = v.norm(d)
         if n < 1e-6:
             return None
         q = v.scale(1.0 / n, d)
-        qdot = v.proj_perp(q, v.scale(1.0 / n, v.sub(view.v_q, view.v_l)))
-        return Measurement(view.p_l, view.v_l, q, v.cross(q, qdot), view.quat)
+        qdot = v.proj_perp(q, v.scale(1.0 / n, v.sub(v_q, v_l)))
+        return Measurement(p_l, v_l, q, v.cross(q, qdot), quat)
 
     def _commands_pending(self) -> bool:
         now = time.monotonic()
@@ -398,7 +445,7 @@ class Companion:
         link, view = self.link, self.link.view
         if not link.new_load or self._commands_pending():
             return
-        t_us = view.load_t_us
+        t_us = view.pos_t_us if link.trigger_on_position else view.load_t_us
         su = self.setup
         period_us = su.dt_s * su.ratio * 1e6
         if self.t_ctrl_us >= 0 and t_us - self.t_ctrl_us < 0.9 * period_us:
@@ -458,7 +505,7 @@ class Companion:
         if self._last_sp is None or not link.new_load or self._commands_pending():
             return
         link.new_load = False
-        t_us = link.view.load_t_us
+        t_us = link.view.pos_t_us if link.trigger_on_position else link.view.load_t_us
         if t_us > self.t_ctrl_us:
             self.t_ctrl_us = t_us
             self._send(t_us, self._last_sp)
@@ -595,3 +642,4 @@ class Companion:
             x = row[c[key]] if row is not None else math.nan
             state[key] = x if math.isfinite(x) else None
         self.bus.publish_state(state, t)
+

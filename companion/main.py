@@ -16,7 +16,9 @@ from mission.schema import Mission
 
 def run_companion(mavlink_url: str, vehicle: str, profile: str, mission: Mission | None, autostart: bool,
                   out_dir: Path | None, exit_when_done: bool, zenoh_args: dict[str, Any] | None,
-                  rate_hz: float | None = None, load_source: str = "odometry") -> dict | None:
+                  rate_hz: float | None = None, load_source: str = "odometry",
+                  load_rate_hz: float | None = None, load_key: str | None = None) -> dict | None:
+    warm_up()
     link = MavlinkLink(mavlink_url, load_source=load_source)
     bus = None
     if zenoh_args is not None:
@@ -24,7 +26,7 @@ def run_companion(mavlink_url: str, vehicle: str, profile: str, mission: Mission
 
         bus = ZenohBus(vehicle, **zenoh_args)
     comp = Companion(link, vehicle, profile, rate_hz=rate_hz, out_dir=out_dir, bus=bus,
-                     exit_when_done=exit_when_done)
+                     exit_when_done=exit_when_done, load_rate_hz=load_rate_hz, load_key=load_key)
     if bus is not None:
         bus.attach(comp)
     try:
@@ -37,6 +39,21 @@ def run_companion(mavlink_url: str, vehicle: str, profile: str, mission: Mission
         link.close()
         if bus is not None:
             bus.close()
+
+
+def warm_up() -> None:
+    """Load (or compile) the control law before connecting, so that the first control step does
+    not stall the loop for seconds (which would look like a lost link)."""
+    from longline.sim import build
+    from mission.examples import EXAMPLES
+    from mission.schema import load_mission
+
+    from companion.controller import Measurement, companion_init, companion_step
+
+    su = build(load_mission(EXAMPLES / "paper-velocity.yaml"))
+    s = su.s0
+    meas = Measurement(s.p_l, s.v_l, s.q, s.w_c, s.quat)
+    companion_step(companion_init(meas, 0.0, su.cc), meas, 0.004, su.cc)
 
 
 def _req(kind: str, payload: Any):

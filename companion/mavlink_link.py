@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -99,7 +100,11 @@ class MavlinkLink:
         self.view = VehicleView()
         self.pending: dict[int, PendingCommand] = {}
         self.rx_bad = 0
-        self.new_load = False  # a load report arrived since the last take_load_flag()
+        # control is triggered by each load report (a load source at the control rate) or, for a
+        # low-rate source, by each quad position report (the load is then estimated in between)
+        self.trigger_on_position = load_source != "odometry"
+        self.new_load = False  # a trigger report arrived since the control loop last looked
+        self.quad_history: deque = deque(maxlen=64)  # (t_us, p_q, v_q) for matching load reports
 
     # ------------------------------------------------------------------ receive
     def poll(self, timeout: float) -> list[Any]:
@@ -136,6 +141,9 @@ class MavlinkLink:
                 v.p_q = frames.world_from_ned((msg.x, msg.y, msg.z))
                 v.v_q = frames.world_from_ned((msg.vx, msg.vy, msg.vz))
                 v.pos_t_us = msg.time_boot_ms * 1000
+                self.quad_history.append((v.pos_t_us, v.p_q, v.v_q))
+                if self.trigger_on_position:
+                    self.new_load = True
             elif t == "HOME_POSITION":
                 v.origin = (msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
             elif t == "EXTENDED_SYS_STATE":
@@ -157,7 +165,8 @@ class MavlinkLink:
                     v.p_l = frames.world_from_ned((msg.x, msg.y, msg.z))
                     v.v_l = frames.world_from_ned((msg.vx, msg.vy, msg.vz))
                     v.load_t_us = msg.time_usec
-                    self.new_load = True
+                    if not self.trigger_on_position:
+                        self.new_load = True
             elif t == "NAMED_VALUE_FLOAT":
                 name = msg.name.decode() if isinstance(msg.name, bytes) else msg.name
                 name = name.rstrip("\x00")
@@ -177,7 +186,18 @@ class MavlinkLink:
         self.view.p_l = frames.world_from_ned(p_ned)
         self.view.v_l = frames.world_from_ned((msg.vx / 100.0, msg.vy / 100.0, msg.vz / 100.0))
         self.view.load_t_us = msg.time_boot_ms * 1000
-        self.new_load = True
+
+    def external_load(self, t_us: int, p_world: tuple, v_world: tuple) -> None:
+        """A load report from outside MAVLink (the Zenoh load source), core frames."""
+        self.view.p_l, self.view.v_l, self.view.load_t_us = p_world, v_world, t_us
+
+    def quad_at(self, t_us: int) -> tuple | None:
+        """The quad's (p, v) reported closest to ``t_us`` (within 5 ms), or None."""
+        best = None
+        for t, p, vv in self.quad_history:
+            if best is None or abs(t - t_us) < abs(best[0] - t_us):
+                best = (t, p, vv)
+        return None if best is None or abs(best[0] - t_us) > 5000 else (best[1], best[2])
 
     # ------------------------------------------------------------------ send
     def heartbeat(self) -> None:

@@ -193,6 +193,7 @@ class Autopilot(str, Enum):
 class LoadSource(str, Enum):
     odometry = "odometry"
     payload = "payload"
+    zenoh = "zenoh"
 
 
 ZenohEndpoint = Annotated[Optional[str], typer.Option("--zenoh", help="connect as a client to the Zenoh router at ENDPOINT (e.g. tcp/127.0.0.1:7447)")]
@@ -226,7 +227,9 @@ def companion(
     exit_when_done: Annotated[bool, typer.Option("--exit-when-done", help="exit after the flight has landed")] = False,
     out_dir: Annotated[Optional[Path], typer.Option("--out", help="write log.csv, summary.json, plots.png here")] = None,
     rate_hz: Annotated[Optional[float], typer.Option(min=10.0, max=2000.0, help="control rate (default: the mission's, 250 Hz)")] = None,
-    load_source: Annotated[LoadSource, typer.Option(help="odometry: the plant's load tracker; payload: ArduPilot's slung payload (sysid 2)")] = LoadSource.odometry,
+    load_source: Annotated[LoadSource, typer.Option(help="odometry: the plant's load tracker; payload: ArduPilot's slung payload (sysid 2); zenoh: JSON longline.load/1 samples on --load-key")] = LoadSource.odometry,
+    load_rate_hz: Annotated[Optional[float], typer.Option(min=1.0, max=2000.0, help="odometry: ask for the load at this rate (below the control rate the load is estimated between reports)")] = None,
+    load_key: Annotated[Optional[str], typer.Option(help="zenoh load source key (default longline/<vehicle>/load)")] = None,
 ) -> None:
     """Run the companion: fly missions against a MAVLink autopilot; Zenoh for telemetry and commands."""
     from companion.flight import RequestError
@@ -241,13 +244,17 @@ def companion(
     if start and mission is None:
         err.print("[red]error:[/red] --start needs --mission")
         raise typer.Exit(EXIT_BAD_INPUT)
+    if load_source == LoadSource.zenoh and no_zenoh:
+        err.print("[red]error:[/red] --load-source zenoh needs the Zenoh node (drop --no-zenoh)")
+        raise typer.Exit(EXIT_BAD_INPUT)
     m = _load(mission) if mission is not None else None
     if out_dir is not None:
         _out_dir(out_dir)
     zargs = None if no_zenoh else _zenoh_args(zenoh, zenoh_config)
     try:
         result = run_companion(mavlink, vehicle, autopilot.value, m, start, out_dir, exit_when_done, zargs,
-                               rate_hz=rate_hz, load_source=load_source.value)
+                               rate_hz=rate_hz, load_source=load_source.value, load_rate_hz=load_rate_hz,
+                               load_key=load_key)
     except RequestError as e:
         err.print(f"[red]error:[/red] {escape(str(e))}")
         raise typer.Exit(EXIT_BAD_INPUT) from None
