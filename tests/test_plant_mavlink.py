@@ -287,7 +287,6 @@ def test_250hz_setpoint_stream_realtime(plants):
         arm_offboard(c)
         # the measured window: 10 s of the stream to an armed OFFBOARD vehicle
         n0 = len(s.sent)
-        w0 = time.perf_counter()
         samples = [(m._rx, m.time_boot_ms) for m in
                    c.collect(10.0, lambda m: m.get_type() == "LOCAL_POSITION_NED")]
         w1 = time.perf_counter()
