@@ -70,17 +70,20 @@ def plant_config_for(m: Mission) -> dict:
 
 
 def fly(mission_path: Path, m: Mission, out: Path, realtime: bool, port: int, vehicle: str) -> dict | None:
-    """Plant and companion as separate processes on loopback; returns the companion's summary."""
+    """Plant and companion as separate processes on loopback; returns the companion's summary.
+
+    The children run with ``python -P`` so that a ``mission/`` folder in the working directory
+    (e.g. a copy of the examples) cannot shadow the installed ``mission`` package."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "plant-config.json").write_text(json.dumps(plant_config_for(m), indent=2) + "\n")
     env = dict(os.environ, MAVLINK20="1")
     clock = "realtime" if realtime else "lockstep"
-    plant = subprocess.Popen([sys.executable, "-m", "longline", "plant", "--mavlink", f"udpin://127.0.0.1:{port}",
+    plant = subprocess.Popen([sys.executable, "-P", "-m", "longline", "plant", "--mavlink", f"udpin://127.0.0.1:{port}",
                               "--clock", clock, "--config", str(out / "plant-config.json"),
                               "--tlog", str(out / "plant.tlog"), "--stats", str(out / "plant-stats.json")],
                              env=env, stdout=open(out / "plant.log", "w"), stderr=subprocess.STDOUT)
     try:
-        comp = subprocess.run([sys.executable, "-m", "longline", "companion", "--mavlink",
+        comp = subprocess.run([sys.executable, "-P", "-m", "longline", "companion", "--mavlink",
                                f"udpout://127.0.0.1:{port}", "--vehicle", vehicle, "--autopilot", "longline",
                                "--mission", str(mission_path), "--start", "--exit-when-done", "--out", str(out)],
                               env=env)
