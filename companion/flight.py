@@ -314,7 +314,6 @@ class Companion:
         if hb_age > HEARTBEAT_LOSS_S:
             if not self._link_lost:
                 self._link_lost = True
-                self._phase_before_loss = self.phase
                 self.phase = "link-lost"
                 self.event("error", f"autopilot heartbeat lost for {hb_age:.1f} s: not commanding")
             return
