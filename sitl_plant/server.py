@@ -425,7 +425,10 @@ class PlantServer:
             parser = mavlink.MAVLink(None)
             parser.robust_parsing = True
             peer = lk.peers[addr] = Peer(parser, now)
-            if self.clock.mode == "lockstep":
+            peer.last_rx = now
+            if self.clock.mode == "lockstep":  # a new client gets what it needs to start at once
+                for mid in (mavlink.MAVLINK_MSG_ID_HEARTBEAT, *IDLE_STREAMS):
+                    self.send_stream(mid, (lk, addr))
                 self._send_bundle(force=True)
         peer.last_rx = now
         try:
