@@ -49,21 +49,21 @@ LOAD_COMP = mavlink.MAV_COMP_ID_PERIPHERAL
 PEER_TIMEOUT_S = 10.0
 TLOG_FLUSH_S = 0.5
 
-# telemetry streams: message id -> (component, default rate [Hz])
-DEFAULT_RATES_HZ: dict[int, tuple[int, float]] = {
-    mavlink.MAVLINK_MSG_ID_HEARTBEAT: (AUTOPILOT_COMP, 1.0),
-    mavlink.MAVLINK_MSG_ID_SYS_STATUS: (AUTOPILOT_COMP, 1.0),
-    mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: (AUTOPILOT_COMP, 1.0),
-    mavlink.MAVLINK_MSG_ID_ATTITUDE: (AUTOPILOT_COMP, 50.0),
-    mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: (AUTOPILOT_COMP, 50.0),
-    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: (AUTOPILOT_COMP, 50.0),
-    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: (AUTOPILOT_COMP, 10.0),
-    mavlink.MAVLINK_MSG_ID_HOME_POSITION: (AUTOPILOT_COMP, 0.5),
-    mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: (AUTOPILOT_COMP, 5.0),
-    mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: (AUTOPILOT_COMP, 1.0),
-    mavlink.MAVLINK_MSG_ID_HIGHRES_IMU: (AUTOPILOT_COMP, 50.0),
-    mavlink.MAVLINK_MSG_ID_ODOMETRY: (LOAD_COMP, 100.0),
-    mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: (LOAD_COMP, 10.0),
+# telemetry streams: message id -> default rate [Hz] (the component is the one make() sends from)
+DEFAULT_RATES_HZ: dict[int, float] = {
+    mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+    mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE: 50.0,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 50.0,
+    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 50.0,
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 10.0,
+    mavlink.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+    mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0,
+    mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
+    mavlink.MAVLINK_MSG_ID_HIGHRES_IMU: 50.0,
+    mavlink.MAVLINK_MSG_ID_ODOMETRY: 100.0,
+    mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 10.0,
 }
 #: messages the plant can send once on MAV_CMD_REQUEST_MESSAGE
 REQUESTABLE = set(DEFAULT_RATES_HZ) | {mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION}
@@ -239,19 +239,21 @@ class PlantServer:
         self._build(cfg)
         ap.warm_up(self.c)
         self.st = ap.initial(self.c, cfg.vehicle.load_mass_kg)
-        for mid, (_, hz) in DEFAULT_RATES_HZ.items():
-            rate = cfg.load_odometry_rate_hz if mid == mavlink.MAVLINK_MSG_ID_ODOMETRY else hz
-            self.interval_us[mid] = int(round(1e6 / rate))
+        for mid in DEFAULT_RATES_HZ:
+            self.interval_us[mid] = self._default_interval_us(mid)
             self.next_due[mid] = 0
         self._running = True
         self._pending_latency: float | None = None
         self._last_wall_beat = 0.0
         self._last_setpoint_wall = time.monotonic()
         self._statustext_budget = (0.0, 0)
-        self._lockstep_realtime = False
         self._sent_at: dict[int, int] = {}
         for mid in REQUESTABLE:  # load the compiled helpers the telemetry uses before serving
             self.make(mid)
+
+    def _default_interval_us(self, mid: int) -> int:
+        rate = self.cfg.load_odometry_rate_hz if mid == mavlink.MAVLINK_MSG_ID_ODOMETRY else DEFAULT_RATES_HZ[mid]
+        return int(round(1e6 / rate))
 
     def _build(self, cfg: PlantConfig) -> None:
         dt_us = int(round(1e6 / cfg.physics_rate_hz))
@@ -529,7 +531,6 @@ class PlantServer:
         self._pending_latency = time.perf_counter()
         if self.clock.mode == "lockstep":
             if msg.time_boot_ms >= self._boot_ms():
-                self._lockstep_realtime = False
                 self._advance(max(1, int(self.cfg.lockstep_period_ms * 1000 // self.c.dt_us)))
                 self.stats.lockstep_steps += 1
                 self._send_bundle()
@@ -595,10 +596,7 @@ class PlantServer:
                 self._ack(lk, addr, msg, unsupported if mid not in DEFAULT_RATES_HZ else denied)
                 return
             if p[1] == 0:
-                comp_rate = DEFAULT_RATES_HZ[mid][1]
-                if mid == M.MAVLINK_MSG_ID_ODOMETRY:
-                    comp_rate = self.cfg.load_odometry_rate_hz
-                self.interval_us[mid] = int(round(1e6 / comp_rate))
+                self.interval_us[mid] = self._default_interval_us(mid)
             elif p[1] == -1:
                 self.interval_us[mid] = 0
             else:
@@ -710,10 +708,11 @@ class PlantServer:
             self.tlog.flush()
             self._tlog_flushed = now
 
-    def _run_realtime(self, speed: float) -> None:
+    def _run_realtime(self, speed: float, keep_going: Callable[[], bool] = lambda: True) -> None:
+        """Follow the wall clock (× ``speed``) while ``keep_going()``."""
         dt_us = self.c.dt_us
         wall0, sim0 = time.monotonic(), self.st.t_us
-        while self._running:
+        while self._running and keep_going():
             target = sim0 + (time.monotonic() - wall0) * speed * 1e6
             due_in = (self.st.t_us + dt_us - target) / (speed * 1e6)
             self.poll(min(0.05, due_in))
@@ -733,19 +732,9 @@ class PlantServer:
             now = time.monotonic()
             flying = self.st.armed and not self.st.pinned
             if flying and now - self._last_setpoint_wall > self.cfg.lockstep_timeout_s:
-                if not self._lockstep_realtime:
-                    self._lockstep_realtime = True
-                    self.event("lockstep: client silent, running in real time", mavlink.MAV_SEVERITY_WARNING)
-                wall0, sim0 = now, self.st.t_us
-                while self._running and self._lockstep_realtime and self.st.armed:
-                    target = sim0 + (time.monotonic() - wall0) * 1e6
-                    self.poll(0.001)
-                    n = int((target - self.st.t_us) // self.c.dt_us)
-                    if n > 0:
-                        self._advance(min(n, 200))
-                    self._housekeeping()
-                    if time.monotonic() - self._last_setpoint_wall < self.cfg.lockstep_timeout_s:
-                        self._lockstep_realtime = False
+                self.event("lockstep: client silent, running in real time", mavlink.MAV_SEVERITY_WARNING)
+                self._run_realtime(1.0, lambda: self.st.armed and time.monotonic() - self._last_setpoint_wall
+                                   >= self.cfg.lockstep_timeout_s)
             if now - self._last_wall_beat >= 1.0:
                 self._last_wall_beat = now
                 self.send_stream(mavlink.MAVLINK_MSG_ID_HEARTBEAT)
