@@ -14,7 +14,11 @@ AUTO.LAND       4<<16 | 6<<24 descend at ``land_speed_m_s`` holding x, y; touchd
 OFFBOARD        6 << 16       follow SET_ATTITUDE_TARGET (the paper's eqs 30-33)
 ==============  ============  ==========================================================
 
-Ground (the paper's plant has none): before the first flight the vehicle rests on a stand —
+The realistic plant (``Consts.rc`` set, docs/plant-realistic.md) has real ground contact instead
+of the stand below: ``pinned`` is then "the quad rests on its skids", takeoff/touchdown are the
+skids leaving/touching the ground, and AUTO.LAND's land detector is that touchdown.
+
+Ground of the paper's plant (which has none): before the first flight the vehicle rests on a stand —
 the load on the ground at ``ground_z_m``, the quad a cable length above it, everything still —
 and the physics is held. It is released when the vehicle is armed in OFFBOARD with a thrust
 above half its weight; from then on the paper's equations run unchanged (its load sinks below
@@ -37,7 +41,8 @@ from longline import vec as v
 from longline.filters import Deriv3, deriv3_init, deriv3_step
 from sitl_plant.attitude import attitude_control, rate_control
 from sitl_plant.dynamics import PlantState, quad_position, quad_velocity, rk4_step
-from sitl_plant.params import AttitudeConst, PlantConst, VehicleModeParams
+from sitl_plant.params import AttitudeConst, PlantConst, RealConst, VehicleModeParams
+from sitl_plant.realistic import RealState, real_init_landed, real_step
 
 
 def custom_mode(main: int, sub: int = 0) -> int:
@@ -68,6 +73,8 @@ class Consts:
     ac: AttitudeConst
     mp: VehicleModeParams
     dt_us: int  # physics step
+    rc: RealConst | None = None  # the realistic plant's constants; None: the paper's plant
+    wind_seed: int = 1
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,6 +96,7 @@ class VehicleState:
     landed_at_us: int  # touchdown time (-1: airborne or never flown)
     last_thrust_n: float
     last_tau: tuple
+    real: RealState | None = None  # the realistic plant (``plant`` then stays at its start value)
 
 
 def rest_state(p_l: tuple, yaw: float, l: float) -> PlantState:
@@ -101,8 +109,17 @@ def initial(c: Consts, m_l: float, p_l: tuple = (0.0, 0.0, 0.0), yaw: float = 0.
     p_l = (p_l[0], p_l[1], c.mp.ground_z_m)
     s = rest_state(p_l, yaw, c.pc.l)
     zero = (0.0, 0.0, 0.0)
-    return VehicleState(0, s, m_l, 0.0, True, False, MODE_POSCTL, None, deriv3_init(zero),
-                        quad_position(s, c.pc), yaw, zero, False, -1, -1, 0.0, zero)
+    real = None if c.rc is None else real_init_landed(p_l, m_l, c.rc, yaw, c.wind_seed)
+    st = VehicleState(0, s, m_l, 0.0, True, False, MODE_POSCTL, None, deriv3_init(zero),
+                      quad_position(s, c.pc), yaw, zero, False, -1, -1, 0.0, zero, real)
+    return st if real is None else replace(st, hold_p=real.p_q)
+
+
+def quad_pv(st: VehicleState, c: Consts) -> tuple[tuple, tuple]:
+    """The quad's true position and velocity (world) on either plant."""
+    if st.real is not None:
+        return st.real.p_q, st.real.v_q
+    return quad_position(st.plant, c.pc), quad_velocity(st.plant, c.pc)
 
 
 def yaw_of(s: PlantState) -> float:
@@ -143,11 +160,11 @@ def set_mode(st: VehicleState, mode: int, c: Consts) -> tuple[VehicleState, bool
 
 def enter(st: VehicleState, mode: int, c: Consts, failsafe: bool = False) -> VehicleState:
     """Switch mode; HOLD/LAND start from the current position, heading and thrust (bumpless)."""
-    s = st.plant
+    s = st.plant if st.real is None else st.real
     f = st.last_thrust_n if st.armed and not st.pinned else c.pc.m_q * c.pc.g
     vel_int = (0.0, 0.0, f / c.pc.m_q - c.pc.g)
     land_at = st.t_us + int(c.mp.failsafe_hold_s * 1e6) if failsafe and mode == MODE_HOLD else -1
-    return replace(st, mode=mode, hold_p=quad_position(s, c.pc), hold_yaw=yaw_of(s),
+    return replace(st, mode=mode, hold_p=quad_pv(st, c)[0], hold_yaw=yaw_of(s),
                    vel_int=vel_int, failsafe=failsafe, land_at_us=land_at)
 
 
@@ -177,9 +194,8 @@ def set_setpoint(st: VehicleState, sp: Setpoint) -> VehicleState:
 
 def _hold_land_control(st: VehicleState, c: Consts, dt: float):
     """Velocity PI loop on the quad (does not know the load) → thrust and moment."""
-    s, mp, pc = st.plant, c.mp, c.pc
-    p = quad_position(s, pc)
-    vq = quad_velocity(s, pc)
+    s, mp, pc = (st.plant if st.real is None else st.real), c.mp, c.pc
+    p, vq = quad_pv(st, c)
     kp = mp.hold_pos_gain
     if st.mode == MODE_LAND:
         v_d = (kp * (st.hold_p[0] - p[0]), kp * (st.hold_p[1] - p[1]), -mp.land_speed_m_s)
@@ -219,7 +235,7 @@ def step(st: VehicleState, c: Consts) -> tuple[VehicleState, list[str]]:
     if st.failsafe and st.mode == MODE_HOLD and 0 <= st.land_at_us <= st.t_us:
         st = enter(st, MODE_LAND, c, failsafe=True)
         events.append("failsafe: landing")
-    s = st.plant
+    s = st.plant if st.real is None else st.real
     rate_ff = st.rate_ff
     vel_int = st.vel_int
     zero = (0.0, 0.0, 0.0)
@@ -235,6 +251,8 @@ def step(st: VehicleState, c: Consts) -> tuple[VehicleState, list[str]]:
         f = sp.thrust_n
     elif st.armed and not st.pinned and st.mode in (MODE_HOLD, MODE_LAND, MODE_POSCTL):
         f, tau, vel_int = _hold_land_control(st, c, dt)
+    if c.rc is not None:
+        return _step_real(st, c, f, tau, rate_ff, vel_int, events)
     pinned = st.pinned
     landed_at = st.landed_at_us
     if pinned and st.armed and st.mode == MODE_OFFBOARD and f > 0.5 * weight_n(st, c):
@@ -256,6 +274,30 @@ def step(st: VehicleState, c: Consts) -> tuple[VehicleState, list[str]]:
     return replace(st, t_us=st.t_us + c.dt_us, plant=s, pinned=pinned, armed=armed,
                    rate_ff=rate_ff, vel_int=vel_int, landed_at_us=landed_at,
                    last_thrust_n=f, last_tau=tau), events
+
+
+def _step_real(st: VehicleState, c: Consts, f: float, tau: tuple, rate_ff, vel_int,
+               events: list[str]) -> tuple[VehicleState, list[str]]:
+    """The realistic plant's physics step: real ground contact instead of the stand. ``pinned``
+    means "the quad rests on its skids" (the land detector); disarmed, the rotors get no command."""
+    if not st.armed:
+        f, tau = 0.0, (0.0, 0.0, 0.0)
+    real = real_step(st.real, f, tau, st.m_l, c.dt_us * 1e-6, c.rc)
+    pinned = real.quad_on_ground > 0.5
+    landed_at = st.landed_at_us
+    if st.pinned and not pinned:
+        landed_at = -1
+        events.append("takeoff")
+    elif pinned and not st.pinned:
+        landed_at = st.t_us + c.dt_us
+        events.append("touchdown")
+    armed = st.armed
+    if (pinned and armed and landed_at >= 0 and st.mode == MODE_LAND
+            and st.t_us + c.dt_us - landed_at >= c.mp.disarm_after_land_s * 1e6):
+        armed = False
+        events.append("disarmed after landing")
+    return replace(st, t_us=st.t_us + c.dt_us, real=real, pinned=pinned, armed=armed, rate_ff=rate_ff,
+                   vel_int=vel_int, landed_at_us=landed_at, last_thrust_n=f, last_tau=tau), events
 
 
 def warm_up(c: Consts) -> None:

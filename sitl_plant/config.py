@@ -9,8 +9,10 @@ from pydantic import ValidationError
 from sitl_plant.params import PlantConfig
 
 
-def load_plant_config(path: Path | None, load_mass_kg: float | None = None) -> PlantConfig:
-    """The config at ``path`` (defaults when None), with an optional load-mass override.
+def load_plant_config(path: Path | None, load_mass_kg: float | None = None,
+                      model: str | None = None) -> PlantConfig:
+    """The config at ``path`` (defaults when None), with optional load-mass and plant-model
+    (``paper`` | ``realistic``) overrides.
 
     Raises ``ValueError`` naming the offending field.
     """
@@ -24,6 +26,8 @@ def load_plant_config(path: Path | None, load_mass_kg: float | None = None) -> P
             raise ValueError(str(e)) from None
     if load_mass_kg is not None:
         data = {**data, "vehicle": {**data.get("vehicle", {}), "load_mass_kg": load_mass_kg}}
+    if model is not None:
+        data = {**data, "realism": {**data.get("realism", {}), "model": model}}
     try:
         return PlantConfig.model_validate(data)
     except ValidationError as e:

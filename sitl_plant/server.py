@@ -38,16 +38,24 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 from longline import frames  # noqa: E402
+from longline import signing as sg  # noqa: E402
 from longline import vec as v  # noqa: E402
 from sitl_plant import autopilot as ap  # noqa: E402
+from collections import deque  # noqa: E402
+
+from longline.rng import rng_init  # noqa: E402
 from sitl_plant.dynamics import quad_position, quad_velocity, tension  # noqa: E402
-from sitl_plant.params import PlantConfig, attitude_const, plant_const  # noqa: E402
+from sitl_plant.params import (PlantConfig, attitude_const, plant_const, realism_const,  # noqa: E402
+                               sensor_const, sensors_on)
+from sitl_plant.realistic import SensorReading, real_reading, sense  # noqa: E402
 
 SYSID = 1
 AUTOPILOT_COMP = mavlink.MAV_COMP_ID_AUTOPILOT1
 LOAD_COMP = mavlink.MAV_COMP_ID_PERIPHERAL
 PEER_TIMEOUT_S = 10.0
+PLANT_LINK_ID = 1  # MAVLink signing link id of everything the plant sends (one frame goes to every link)
 TLOG_FLUSH_S = 0.5
+RETRANSMIT_WINDOW_S = 5.0  # a command retransmission (confirmation > 0) this soon after the original
 
 # telemetry streams: message id -> default rate [Hz] (the component is the one make() sends from)
 DEFAULT_RATES_HZ: dict[int, float] = {
@@ -85,6 +93,10 @@ SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR
 
 class UrlError(ValueError):
     pass
+
+
+def _crc16(b: bytes) -> int:
+    return mavlink.x25crc(b).crc
 
 
 @dataclass
@@ -221,7 +233,8 @@ class Stats:
 class PlantServer:
     def __init__(self, cfg: PlantConfig, urls: list[str], clock: Clock, tlog: Path | None = None,
                  duration_s: float | None = None, stats_path: Path | None = None,
-                 start_unix_us: int | None = None, log: Callable[[str], None] | None = None):
+                 start_unix_us: int | None = None, log: Callable[[str], None] | None = None,
+                 signing_key: bytes | None = None):
         self.cfg = cfg
         self.clock = clock
         self.links = [Link.open(u) for u in urls]
@@ -233,12 +246,20 @@ class PlantServer:
         self._tlog_flushed = time.monotonic()
         self.enc = {c: mavlink.MAVLink(None, srcSystem=SYSID, srcComponent=c)
                     for c in (AUTOPILOT_COMP, LOAD_COMP)}
+        # MAVLink 2 signing (docs/security.md): every frame sent is signed; incoming datagrams
+        # pass our verifier (signature first, then the timestamp) before any parser sees them
+        self.verifier = sg.Verifier(signing_key) if signing_key is not None else None
+        self._signing_logged = 0.0  # monotonic time of the last log line about dropped frames
+        if signing_key is not None:
+            for enc in self.enc.values():
+                sg.pymavlink_sign_outgoing(enc, signing_key, PLANT_LINK_ID, sg.timestamp_from_unix(time.time()))
         self.start_unix_us = int(time.time() * 1e6) if start_unix_us is None else start_unix_us
         self.interval_us: dict[int, int] = {}
         self.next_due: dict[int, int] = {}
         self._build(cfg)
         ap.warm_up(self.c)
         self.st = ap.initial(self.c, cfg.vehicle.load_mass_kg)
+        self._init_sensors(cfg)
         for mid in DEFAULT_RATES_HZ:
             self.interval_us[mid] = self._default_interval_us(mid)
             self.next_due[mid] = 0
@@ -257,16 +278,63 @@ class PlantServer:
 
     def _build(self, cfg: PlantConfig) -> None:
         dt_us = int(round(1e6 / cfg.physics_rate_hz))
+        rc = (realism_const(cfg.realism, cfg.vehicle, cfg.modes.ground_z_m)
+              if cfg.realism.model == "realistic" else None)
         self.c = ap.Consts(plant_const(cfg.vehicle), attitude_const(cfg.autopilot, cfg.vehicle),
-                           cfg.modes, dt_us)
+                           cfg.modes, dt_us, rc, cfg.realism.wind.seed)
+
+    # ------------------------------------------------------------------ what the plant reports
+    def _init_sensors(self, cfg: PlantConfig) -> None:
+        """The sensor model (realistic plant only): noise and bias drawn per report instant from
+        its own seeded stream, latency as a delay line of exact readings, one per physics step."""
+        self._sensing = self.c.rc is not None and sensors_on(cfg.realism.sensors)
+        self.sc = sensor_const(cfg.realism.sensors)
+        self._sensor_rng = rng_init(cfg.realism.sensors.seed)
+        n_delay = int(round(self.sc.latency_s * 1e6 / self.c.dt_us))
+        self._delay: deque | None = deque(maxlen=n_delay + 1) if self._sensing and n_delay > 0 else None
+        if self._delay is not None:
+            self._delay.append(self._exact_reading())
+        self._reading_of: tuple[Any, SensorReading] | None = None
+
+    def _exact_reading(self) -> SensorReading:
+        st, c = self.st, self.c
+        if st.real is not None:
+            return real_reading(st.real, st.m_l, c.rc)
+        s = st.plant
+        # specific force on the quad: (u - T q) / m_q, in the body frame
+        r = v.quat_to_mat(s.quat)
+        f = st.last_thrust_n
+        t_n = tension(s, f, st.m_l, c.pc)
+        force = v.sub(v.scale(f, v.mat_col(r, 2)), v.scale(t_n, s.q))
+        acc_b = v.scale(1.0 / c.pc.m_q, v.mat_t_vec(r, force))
+        return SensorReading(quad_position(s, c.pc), quad_velocity(s, c.pc), s.quat, s.w_q, acc_b, s.p_l, s.v_l,
+                             t_n)
+
+    def reading(self) -> SensorReading:
+        """What the telemetry reports now: exact (paper plant, sensors off), else the reading
+        ``latency_s`` old with bias and noise. One reading per vehicle state, so every message of
+        an instant agrees."""
+        if self._reading_of is not None and self._reading_of[0] is self.st:
+            return self._reading_of[1]
+        rd = self._delay[0] if self._delay is not None else self._exact_reading()
+        if self._sensing:
+            self._sensor_rng, rd = sense(self._sensor_rng, rd, self.sc)
+        self._reading_of = (self.st, rd)
+        return rd
 
     # ------------------------------------------------------------------ output
     def _write_tlog(self, buf: bytes) -> None:
         if self.tlog is not None:
+            if self.verifier is not None and len(buf) > 9 and buf[0] == 0xFD:  # no signatures in logs
+                t = mavlink.mavlink_map.get(buf[7] | buf[8] << 8 | buf[9] << 16)
+                buf = sg.unsigned_copy(buf, _crc16, t.crc_extra) if t is not None else buf
             self.tlog.write(struct.pack(">Q", int(time.time() * 1e6)) + buf)
 
     def send(self, comp: int, msg: Any, dest: tuple[Link, tuple[str, int]] | None = None) -> None:
-        buf = msg.pack(self.enc[comp])
+        enc = self.enc[comp]
+        if self.verifier is not None:  # signing timestamps follow the wall clock, never simulated time
+            enc.signing.timestamp = sg.outgoing_timestamp(enc.signing.timestamp, sg.timestamp_from_unix(time.time()))
+        buf = msg.pack(enc)
         now = time.monotonic()
         targets = [dest] if dest else [(lk, a) for lk in self.links for a in lk.destinations(now)]
         for lk, addr in targets:
@@ -302,8 +370,8 @@ class PlantServer:
         return self.st.t_us // 1000
 
     def make(self, mid: int) -> tuple[int, Any] | None:
-        st, c, cfg = self.st, self.c, self.cfg
-        s = st.plant
+        st, cfg = self.st, self.cfg
+        rd = self.reading()
         t_ms = self._boot_ms()
         M = mavlink
         if mid == M.MAVLINK_MSG_ID_HEARTBEAT:
@@ -317,15 +385,15 @@ class PlantServer:
                                                                  100, 0, 0, 0, 0, 0, 0, 0, 0, 0)
         if mid == M.MAVLINK_MSG_ID_SYSTEM_TIME:
             return AUTOPILOT_COMP, M.MAVLink_system_time_message(self.start_unix_us + st.t_us, t_ms)
-        quat_ned = frames.quat_ned_frd_from_world_flu(s.quat)
-        w_frd = frames.frd_from_flu(s.w_q)
+        quat_ned = frames.quat_ned_frd_from_world_flu(rd.quat)
+        w_frd = frames.frd_from_flu(rd.w_q)
         if mid == M.MAVLINK_MSG_ID_ATTITUDE:
             r, p, y = frames.euler_from_quat(quat_ned)
             return AUTOPILOT_COMP, M.MAVLink_attitude_message(t_ms, r, p, y, *w_frd)
         if mid == M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
             return AUTOPILOT_COMP, M.MAVLink_attitude_quaternion_message(t_ms, *quat_ned, *w_frd, [0.0] * 4)
-        pq = frames.ned_from_world(quad_position(s, c.pc))
-        vq = frames.ned_from_world(quad_velocity(s, c.pc))
+        pq = frames.ned_from_world(rd.p_q)
+        vq = frames.ned_from_world(rd.v_q)
         if mid == M.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
             return AUTOPILOT_COMP, M.MAVLink_local_position_ned_message(t_ms, *pq, *vq)
         if mid == M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
@@ -349,18 +417,13 @@ class PlantServer:
             return AUTOPILOT_COMP, M.MAVLink_battery_status_message(
                 0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 2500, cells, -1, -1, -1, 100)
         if mid == M.MAVLINK_MSG_ID_HIGHRES_IMU:
-            # specific force on the quad: (u - T q) / m_q, in the body frame
-            r = v.quat_to_mat(s.quat)
-            f = st.last_thrust_n
-            t_n = tension(s, f, st.m_l, c.pc)
-            force = v.sub(v.scale(f, v.mat_col(r, 2)), v.scale(t_n, s.q))
-            acc_frd = frames.frd_from_flu(v.scale(1.0 / c.pc.m_q, v.mat_t_vec(r, force)))
+            acc_frd = frames.frd_from_flu(rd.acc_b)  # specific force, body (see _exact_reading)
             return AUTOPILOT_COMP, M.MAVLink_highres_imu_message(
                 st.t_us, *acc_frd, *w_frd, 0.2, 0.0, 0.4, 1013.25 - 0.12 * (-pq[2]), 0.0, -pq[2], 25.0,
                 0b111111 | (1 << 9) | (1 << 11) | (1 << 12))
         if mid == M.MAVLINK_MSG_ID_ODOMETRY:
-            p = frames.ned_from_world(s.p_l)
-            vl = frames.ned_from_world(s.v_l)
+            p = frames.ned_from_world(rd.p_l)
+            vl = frames.ned_from_world(rd.v_l)
             nan = float("nan")
             cov = [nan] + [0.0] * 20  # NaN first element: covariance unknown
             return LOAD_COMP, M.MAVLink_odometry_message(
@@ -375,9 +438,12 @@ class PlantServer:
 
     def _send_named_values(self) -> None:
         st, t_ms = self.st, self._boot_ms()
-        t_n = tension(st.plant, st.last_thrust_n, st.m_l, self.c.pc)
+        t_n = self.reading().tension_n
         for name, val in ((b"TENSION_N", t_n), (b"LOAD_KG", st.m_l), (b"RELEASE_KG", st.released_kg)):
             self.send(LOAD_COMP, mavlink.MAVLink_named_value_float_message(t_ms, name, val))
+        if st.real is not None:  # the realistic plant's contact state (truth, for tests and logs)
+            for name, val in ((b"LOAD_GND", st.real.load_on_ground), (b"CABLE_TAUT", st.real.taut)):
+                self.send(LOAD_COMP, mavlink.MAVLink_named_value_float_message(t_ms, name, val))
 
     def send_stream(self, mid: int, dest=None) -> None:
         if dest is None:
@@ -421,6 +487,13 @@ class PlantServer:
                 self._receive(lk, addr, data)
 
     def _receive(self, lk: Link, addr: tuple[str, int], data: bytes) -> None:
+        if self.verifier is not None:  # only verified frames go on; an address that sent none is no peer
+            n0 = self.verifier.counters.rejected
+            data = self.verifier.filter_datagram(data, sg.timestamp_from_unix(time.time()))
+            if self.verifier.counters.rejected != n0:
+                self._signing_rejected(addr)
+            if not data:
+                return
         now = time.monotonic()
         peer = lk.peers.get(addr)
         if peer is None:
@@ -461,6 +534,14 @@ class PlantServer:
                 self.stats.rx_bad += 1
                 self.log(f"[plant] error handling {name}: {type(e).__name__}: {e}")
 
+    def _signing_rejected(self, addr: tuple[str, int]) -> None:
+        """Log dropped frames at most once per second (a flood must not flood the log)."""
+        now = time.monotonic()
+        if now - self._signing_logged >= 1.0:
+            self._signing_logged = now
+            self.log(f"[plant] signing: dropped frames (last from {addr[0]}:{addr[1]}); "
+                     f"{self.verifier.counters.as_dict()}")
+
     def _for_us(self, msg: Any) -> bool:
         ts = getattr(msg, "target_system", 0)
         tc = getattr(msg, "target_component", 0)
@@ -489,9 +570,11 @@ class PlantServer:
                 self._on_param_set(lk, addr, msg)
         elif name == "TIMESYNC":
             if msg.tc1 == 0:
-                self.send(AUTOPILOT_COMP, mavlink.MAVLink_timesync_message(self.st.t_us * 1000, msg.ts1,
-                                                                           msg.get_srcSystem(),
-                                                                           msg.get_srcComponent()),
+                # the target fields are a newer extension: pass them only if this dialect has them
+                # (pymavlink 2.4.50's has not; passing them raised TypeError on every request)
+                extra = (msg.get_srcSystem(), msg.get_srcComponent())
+                extra = extra[:len(mavlink.MAVLink_timesync_message.fieldnames) - 2]
+                self.send(AUTOPILOT_COMP, mavlink.MAVLink_timesync_message(self.st.t_us * 1000, msg.ts1, *extra),
                           (lk, addr))
 
     # setpoints -------------------------------------------------------------
@@ -586,8 +669,18 @@ class PlantServer:
                 self._ack(lk, addr, msg, denied)
                 self.statustext(M.MAV_SEVERITY_WARNING, "gripper: only release is supported")
                 return
+            # a release is not idempotent: a retransmission (confirmation > 0) of the release just
+            # executed, sent because its ack was lost, is acknowledged again, not executed again
+            key = (msg.get_srcSystem(), msg.get_srcComponent(), *(x if math.isfinite(x) else None for x in raw))
+            last = getattr(self, "_last_release", None)
+            if (getattr(msg, "confirmation", 0) > 0 and last is not None and last[0] == key
+                    and time.monotonic() - last[1] < RETRANSMIT_WINDOW_S):
+                self._ack(lk, addr, msg, last[2])
+                self.log(f"[plant t={self.st.t_us / 1e6:.3f}s] gripper: retransmission acknowledged, not repeated")
+                return
             amount = raw[2] if math.isfinite(raw[2]) and raw[2] > 0.0 else None
             self.st, ok, why = ap.release(self.st, self.c, amount)
+            self._last_release = (key, time.monotonic(), ok_ if ok else denied)
             self._ack(lk, addr, msg, ok_ if ok else denied)
             self.event(why)
         elif cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
@@ -662,6 +755,8 @@ class PlantServer:
         for _ in range(n):
             mode0, armed0 = self.st.mode, self.st.armed
             self.st, events = ap.step(self.st, self.c)
+            if self._delay is not None:
+                self._delay.append(self._exact_reading())
             self.stats.physics_steps += 1
             if self._pending_latency is not None:
                 self.stats.setpoint_latency_us.append((time.perf_counter() - self._pending_latency) * 1e6)
@@ -689,7 +784,8 @@ class PlantServer:
         """Serve until stopped (SIGINT/SIGTERM, ``duration_s`` of simulated time)."""
         old = {s: signal.signal(s, self.stop) for s in (signal.SIGINT, signal.SIGTERM)}
         self.log(f"[plant] serving {', '.join(lk.url for lk in self.links)}, clock {self.clock.mode}"
-                 + (f" x{self.clock.speed:g}" if self.clock.mode == "speedup" else ""))
+                 + (f" x{self.clock.speed:g}" if self.clock.mode == "speedup" else "")
+                 + (", MAVLink signing on" if self.verifier is not None else ", MAVLink signing off"))
         self.send_stream(mavlink.MAVLINK_MSG_ID_HEARTBEAT)
         try:
             if self.clock.mode == "lockstep":
@@ -751,6 +847,8 @@ class PlantServer:
             self.tlog = None
         for lk in self.links:
             lk.sock.close()
+        if self.verifier is not None:
+            self.log(f"[plant] signing counters: {self.verifier.counters.as_dict()}")
         if self.stats_path is not None:
             s = self.stats
             lat = sorted(s.setpoint_latency_us)
@@ -758,11 +856,19 @@ class PlantServer:
                                                "tx_frames", "lockstep_steps", "lockstep_stale",
                                                "realtime_overruns", "physics_steps", "events")}
             data["sim_time_s"] = self.st.t_us / 1e6
+            data["signing"] = self.verifier is not None
+            if self.verifier is not None:
+                data.update(self.verifier.counters.as_dict())
             data["setpoint_latency_us_p50"] = lat[len(lat) // 2] if lat else None
             data["setpoint_latency_us_p99"] = lat[int(len(lat) * 0.99)] if lat else None
             data["final"] = {"armed": self.st.armed, "mode": ap.MODE_NAMES.get(self.st.mode),
                              "pinned": self.st.pinned, "load_mass_kg": self.st.m_l,
                              "released_kg": self.st.released_kg}
+            if self.st.real is not None:
+                r = self.st.real
+                data["final"].update(model="realistic", quad_on_ground=bool(r.quad_on_ground),
+                                     load_on_ground=bool(r.load_on_ground), cable_taut=bool(r.taut),
+                                     quad_z_m=r.p_q[2], load_z_m=r.p_l[2])
             self.stats_path.write_text(json.dumps(data, indent=2) + "\n")
 
 
