@@ -32,6 +32,17 @@ Guards (interpretation of the missing Figure 4; reasons in docs/automaton.md):
 - 6 → 7  reference forward speed reaches 0 (the step is cut at the stop; ṡ = 0, s = D);
 - 7 → 8  measured load height ≤ β6; the jump sets h = β7, ḣ = 0.
 
+Extended automaton (``TrajConst.extended``, on for the ``realistic`` plant; docs/automaton.md):
+
+- 11 M0V-R0F (ḣ = 0, s̈ = -a_stop): the guard from 2-5 leads here instead of to 6, so the load
+  decelerates at its cruise height; 11 → 6 as soon as the remaining stopping time is no longer
+  than the descent at β4 to β6 (``β4 ṡ / a_stop ≤ h - β6``), so the load cannot reach the ground
+  before the stop. At the paper's speeds this holds at once and 11 → 6 is taken in the same
+  step (the paper's path); from 3.5 m/s the paper's automaton commands the load below the
+  ground, this one holds the height until the stop is near.
+- 9 TU, 10 LT (before 1) and 12 SL, 13 QL, 14 OFF (after 8) are quad-referenced locations of
+  ``companion.ground_ops``; this module only names them and holds its state while they run.
+
 A transit-only mission (the paper's second simulation) never takes the guards to 6.
 The activities are constant-acceleration or constant-velocity, so each step is integrated
 exactly (no integration error in the reference).
@@ -46,8 +57,10 @@ from longline.jit import njit
 from longline.vec import Vec3
 
 LO, R0V_RCF, M0V_RCF, R0V_MCF, M0V_MCF, L_R0F, L_HLZ, FA_HLZ = 1, 2, 3, 4, 5, 6, 7, 8
+TU, LT, M0V_R0F, SL, QL, OFF = 9, 10, 11, 12, 13, 14
 LOCATION_NAMES = {1: "LO", 2: "R0V-RCF", 3: "M0V-RCF", 4: "R0V-MCF", 5: "M0V-MCF",
-                  6: "L-R0F", 7: "L-HLZ", 8: "FA-HLZ"}
+                  6: "L-R0F", 7: "L-HLZ", 8: "FA-HLZ",
+                  9: "TU", 10: "LT", 11: "M0V-R0F", 12: "SL", 13: "QL", 14: "OFF"}
 
 
 class TrajConst(NamedTuple):
@@ -66,6 +79,7 @@ class TrajConst(NamedTuple):
     vertical_decel_m_s2: float  # beta9
     forward_accel_m_s2: float  # beta10
     forward_decel_m_s2: float  # beta11
+    extended: bool  # locations 9-14 (real ground, landing from any cruise speed)
 
 
 class AutomatonState(NamedTuple):
@@ -101,7 +115,7 @@ def _vertical_accel(loc, tc):
 def _along_accel(st, tc):
     if st.loc == R0V_RCF or st.loc == M0V_RCF:
         return tc.forward_accel_m_s2
-    if st.loc == L_R0F:
+    if st.loc == L_R0F or st.loc == M0V_R0F:
         return st.dds
     return 0.0
 
@@ -122,6 +136,13 @@ def _landing_zone_close(s, ds, tc):
 
 
 @njit
+def _descent_fits(h, ds, dds, tc):
+    """Guard 11 → 6: the stop comes no later than the descent at β4 from ``h`` reaches β6."""
+    t_stop = ds / -dds if dds < 0.0 else 0.0
+    return tc.descent_speed_m_s * t_stop <= h - tc.touchdown_height_m + 1e-12
+
+
+@njit
 def step(st, dt, load_s_m, load_h_m, tc):
     """Advance the reference by ``dt`` [s] in the current location, then take the guards.
 
@@ -136,7 +157,9 @@ def step(st, dt, load_s_m, load_h_m, tc):
     a_s = _along_accel(st, tc)
     s = st.s + st.ds * dt + 0.5 * a_s * dt * dt
     ds = st.ds + a_s * dt
-    if loc == L_R0F and ds <= 0.0:  # cut the step where the speed reaches zero
+    if loc >= TU and loc != M0V_R0F:  # quad-referenced locations: companion.ground_ops flies them
+        return st
+    if (loc == L_R0F or loc == M0V_R0F) and ds <= 0.0:  # cut the step where the speed reaches zero
         s = st.s + st.ds * st.ds / (2.0 * -a_s) if a_s < 0.0 else st.s
         ds = 0.0
     dds = st.dds
@@ -165,10 +188,17 @@ def step(st, dt, load_s_m, load_h_m, tc):
         dds = -ds * ds / (2.0 * rem) if rem > 1e-9 else -tc.forward_decel_m_s2
         if rem <= 1e-9:
             ds = 0.0
-    elif loc == L_R0F and ds <= 0.0:
+        if tc.extended and not _descent_fits(h, ds, dds, tc):
+            loc = M0V_R0F
+            dh = 0.0
+    elif loc == M0V_R0F and _descent_fits(h, ds, dds, tc):
+        loc = L_R0F
+        dh = -tc.descent_speed_m_s
+    elif (loc == L_R0F or loc == M0V_R0F) and ds <= 0.0:
         loc = L_HLZ
         ds = 0.0
         dds = 0.0
+        dh = -tc.descent_speed_m_s  # (already so when coming from 6)
     elif loc == L_HLZ and load_h_m <= tc.touchdown_height_m:
         loc = FA_HLZ
         h = tc.final_height_m

@@ -7,6 +7,8 @@ The role given to each beta is an interpretation (the paper's Figure 4 is missin
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import AliasChoices, ConfigDict, Field, model_validator
 
 from longline.params import Params, param
@@ -18,6 +20,12 @@ class ModelParams(Params):
     quad_mass_kg: float = param(0.42, "kg", gt=0.0, le=100.0, doc="m_q in eqs (17), (26)")
     cable_length_m: float = param(0.75, "m", gt=0.0, le=50.0, doc="l in eqs (17), (26)")
     gravity_m_s2: float = param(9.81, "m/s^2", gt=0.0, le=30.0, doc="g")
+    max_thrust_n: float | None = param(None, "N", gt=0.0, le=1e4,
+                                       doc="largest collective thrust the vehicle can give; the "
+                                           "setpoint is clipped to [0, max] and the mass estimate "
+                                           "stops integrating into the saturation (anti-windup). "
+                                           "None: 4 x the rotors' maximum on the realistic plant, "
+                                           "unlimited on the paper's")
 
 
 class GainParams(Params):
@@ -53,10 +61,73 @@ class FilterParams(Params):
 
     accel_tau_s: float = param(0.0, "s", ge=0.0, le=1.0,
                                doc="measured load acceleration a of eqs (17), (26), from d(v_l)/dt")
+    accel_source: Literal["measured", "reference", "auto"] = param(
+        "auto", "-", doc="a of eqs (17), (26): the measured load acceleration (the paper's plant), "
+                         "or the reference's p̈_ld + g e3 (a real vehicle: the measured one closes a "
+                         "fast loop through the actuators; docs/control.md); auto: reference on the "
+                         "realistic plant")
+    load_velocity_tau_s: float = param(0.0, "s", ge=0.0, le=1.0,
+                                       doc="low-pass of the measured load velocity and cable rate before "
+                                           "the law (0: none, the paper); a noisy tracker needs it "
+                                           "because q_d is differentiated twice (eqs 22, 26)")
     cable_ff_tau_s: float = param(0.10, "s", ge=0.0, le=1.0,
                                   doc="dq_d/dt (eq 22) and d(omega_cd)/dt (eq 26)")
     attitude_ff_tau_s: float = param(0.02, "s", ge=0.0, le=1.0,
                                      doc="omega_qd = S^-1(R_d^T dR_d/dt), eq (29)")
+
+
+class GroundOpsParams(Params):
+    """Lift-off from and landing on real ground (locations 9-14, docs/automaton.md).
+
+    The paper's plant has no ground and a cable that never goes slack; these locations take the
+    vehicle from landed (load resting on the ground, cable slack) to the paper's LO, and from the
+    paper's FA-HLZ to a quad landed beside its load with the motors off. ``enabled: None`` turns
+    them on exactly when the mission's plant model is ``realistic``."""
+
+    enabled: bool | None = param(None, "-", doc="use locations 9-14 (None: on for plant.model realistic)")
+    approach_speed_m_s: float = param(0.3, "m/s", gt=0.0, le=5.0,
+                                      doc="9 TU: horizontal speed of the quad reference towards the "
+                                          "point above the load")
+    takeup_climb_m_s: float = param(0.15, "m/s", gt=0.0, le=5.0,
+                                    doc="9 TU: climb rate of the quad reference while the cable is slack")
+    taut_tolerance_m: float = param(0.02, "m", gt=0.0, le=1.0,
+                                    doc="the cable counts as taut when the quad-load distance is "
+                                        "at least l minus this")
+    lift_ramp_n_s: float = param(0.5, "N/s", gt=0.0, le=100.0,
+                                 doc="10 LT: rate of the thrust ramp that lifts the load")
+    liftoff_detect_m: float = param(0.01, "m", gt=0.0, le=1.0,
+                                    doc="10 LT -> 1 LO: measured load height that means lift-off")
+    quad_pos_freq_rad_s: float = param(2.5, "rad/s", gt=0.0, le=50.0,
+                                       doc="natural frequency of the quad position loop used in 9, 10, 12, 13")
+    quad_pos_damping: float = param(1.0, "-", gt=0.0, le=10.0, doc="its damping ratio")
+    quad_pos_ki_s3: float = param(2.0, "1/s^3", ge=0.0, le=100.0,
+                                  doc="integral gain of the quad position loop (a quad heavier "
+                                      "than the model's m_q)")
+    max_tilt_deg: float = param(25.0, "deg", gt=0.0, le=80.0, doc="tilt limit of the quad position loop")
+    settle_time_s: float = param(1.0, "s", ge=0.0, le=60.0,
+                                 doc="8 FA-HLZ -> 12 SL: the load rests this long before set-down")
+    slack_drop_m: float = param(0.15, "m", gt=0.0, le=10.0,
+                                doc="12 SL: the quad first descends this much straight down (slack cable)")
+    setdown_offset_m: float = param(0.5, "m", gt=0.0, le=50.0,
+                                    doc="12 SL: the quad lands this far behind the load (along the "
+                                        "track); must be below the cable length")
+    move_speed_m_s: float = param(0.2, "m/s", gt=0.0, le=5.0, doc="12, 13: speed of the quad reference")
+    touchdown_speed_m_s: float = param(0.05, "m/s", gt=0.0, le=2.0,
+                                       doc="13 QL -> 14 OFF: |vertical speed| below this ...")
+    touchdown_time_s: float = param(0.5, "s", gt=0.0, le=10.0, doc="... for this long, within 0.3 m of the ground")
+
+
+class BlendParams(Params):
+    """Smooth references across location switches (docs/control.md, "Blending").
+
+    The automaton's reference jumps in acceleration (and in 2->3, 4->5, 2/3/4/5->6 in velocity) at
+    every switch; through the cable filters that becomes the moment spikes of the paper's results.
+    With blending on, the load reference is the output of a jerk-limited third-order tracking
+    filter of the automaton's reference (its p, v and a are consistent and continuous)."""
+
+    enabled: bool | None = param(None, "-", doc="None: on for plant.model realistic")
+    omega_rad_s: float = param(2.0, "rad/s", gt=0.0, le=100.0, doc="bandwidth of the blending filter")
+    max_jerk_m_s3: float = param(1.0, "m/s^3", gt=0.0, le=1e3, doc="jerk limit of the blended reference")
 
 
 class CompanionParams(Params):
@@ -67,6 +138,8 @@ class CompanionParams(Params):
     gains: GainParams = GainParams()
     estimator: EstimatorParams = EstimatorParams()
     filters: FilterParams = FilterParams()
+    ground: GroundOpsParams = GroundOpsParams()
+    blend: BlendParams = BlendParams()
 
 
 _BETA_NAMES = {1: "liftoff_height_m", 2: "cruise_speed_m_s", 3: "transit_end_m", 4: "descent_speed_m_s",

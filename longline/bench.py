@@ -2,7 +2,8 @@
 
 Prints µs per plant step (RK4), µs per companion step and per attitude-loop step, compiled
 and interpreted (the same source with numba disabled, in a child process), the real-time
-factor of the paper mission at 1 kHz physics, and the wall time of the paper-mass sweep.
+factor of the paper mission at 1 kHz physics, the wall time of the paper-mass sweep, and the
+cost of MAVLink signing per frame (pack, verify, parse; docs/security.md).
 Figures are best-of-N to damp the noise of a shared machine; ratios are taken within one run.
 """
 
@@ -36,11 +37,11 @@ def _plant_loop(s, f, tau, m_l, dt, pc, n):
 
 
 @njit
-def _companion_loop(s, m_hat, cc, dt, n):
-    st = companion_init(measure(s), m_hat, cc)
+def _companion_loop(s, pc, m_hat, cc, dt, n):
+    st = companion_init(measure(s, pc), m_hat, cc)
     acc = 0.0
     for _ in range(n):
-        st, sp, dg = companion_step(st, measure(s), dt, cc)
+        st, sp, dg = companion_step(st, measure(s, pc), dt, cc)
         acc += sp.thrust_n
     return acc
 
@@ -74,12 +75,12 @@ def micro(n: int, repeat: int = 5) -> dict[str, float]:
     zero = (0.0, 0.0, 0.0)
     r = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
     for fn in (lambda k: _plant_loop(s, hover, zero, su.m_l0, su.dt_s, su.pc, k),
-               lambda k: _companion_loop(s, 0.05, su.cc, su.dt_s * su.ratio, k),
+               lambda k: _companion_loop(s, su.pc, 0.05, su.cc, su.dt_s * su.ratio, k),
                lambda k: _attitude_loop(r, (0.1, 0.0, 0.0), r, zero, zero, su.ac, k)):
         fn(2)  # compile outside the timing
     return {
         "plant_step_us": _best(lambda k: _plant_loop(s, hover, zero, su.m_l0, su.dt_s, su.pc, k), n, repeat),
-        "companion_step_us": _best(lambda k: _companion_loop(s, 0.05, su.cc, su.dt_s * su.ratio, k), n, repeat),
+        "companion_step_us": _best(lambda k: _companion_loop(s, su.pc, 0.05, su.cc, su.dt_s * su.ratio, k), n, repeat),
         "attitude_step_us": _best(lambda k: _attitude_loop(r, (0.1, 0.0, 0.0), r, zero, zero, su.ac, k), n, repeat),
     }
 
@@ -120,6 +121,55 @@ def sweep_wall(jobs: int | None = None) -> dict[str, float]:
             "sweep_wall_time_s": total}
 
 
+def signing_costs(n: int, repeat: int = 5) -> dict[str, float]:
+    """µs per SET_ATTITUDE_TARGET frame: pack unsigned / signed (pymavlink), our verification,
+    and the receive path unsigned / verified-then-parsed (the plant's) / pymavlink's own check."""
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink.dialects.v20 import common as mav
+
+    from longline import signing as sg
+
+    secret = bytes(range(32))
+    msg = mav.MAVLink_set_attitude_target_message(1000, 1, 1, 0, [0.99, 0.1, 0.0, 0.0], 0.1, 0.2, 0.3, 0.5)
+    plain_tx = mav.MAVLink(None, srcSystem=1, srcComponent=191)
+    signed_tx = mav.MAVLink(None, srcSystem=1, srcComponent=191)
+    t0 = sg.timestamp_from_unix(time.time())
+    sg.pymavlink_sign_outgoing(signed_tx, secret, 2, t0)
+    plain = msg.pack(plain_tx)
+    frames = [msg.pack(signed_tx) for _ in range(n)]  # timestamps t0, t0 + 1, ...
+
+    def verify(k: int) -> None:
+        v = sg.Verifier(secret)
+        for f in frames[:k]:
+            v.check(f, t0)
+
+    def parse_plain(k: int) -> None:
+        rx = mav.MAVLink(None)
+        for _ in range(k):
+            rx.parse_buffer(plain)
+
+    def parse_verified(k: int) -> None:
+        v, rx = sg.Verifier(secret), mav.MAVLink(None)
+        for f in frames[:k]:
+            rx.parse_buffer(v.filter_datagram(f, t0))
+
+    def parse_stock(k: int) -> None:
+        rx = mav.MAVLink(None)
+        rx.signing.secret_key, rx.signing.timestamp = secret, t0
+        for f in frames[:k]:
+            rx.parse_buffer(f)
+
+    return {
+        "signing_frame_bytes_unsigned": len(plain), "signing_frame_bytes_signed": len(frames[0]),
+        "signing_pack_unsigned_us": _best(lambda k: [msg.pack(plain_tx) for _ in range(k)], n, repeat),
+        "signing_pack_signed_us": _best(lambda k: [msg.pack(signed_tx) for _ in range(k)], n, repeat),
+        "signing_verify_us": _best(verify, n, repeat),
+        "signing_parse_unsigned_us": _best(parse_plain, n, repeat),
+        "signing_verify_and_parse_us": _best(parse_verified, n, repeat),
+        "signing_parse_pymavlink_check_us": _best(parse_stock, n, repeat),
+    }
+
+
 def run(quick: bool = False) -> dict[str, Any]:
     n = 2_000 if quick else 20_000
     res: dict[str, Any] = {"jit": JIT_ENABLED, "cores": os.cpu_count()}
@@ -127,6 +177,7 @@ def run(quick: bool = False) -> dict[str, Any]:
     res.update({f"interpreted_{k}": v for k, v in interpreted(200 if quick else 1_000).items()})
     for k in ("plant_step_us", "companion_step_us", "attitude_step_us"):
         res[f"speedup_{k.removesuffix('_us')}"] = res[f"interpreted_{k}"] / res[k]
+    res.update(signing_costs(n))
     res.update(mission_rtf(1 if quick else 3))
     res.update(sweep_wall())
     return res

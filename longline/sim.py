@@ -17,13 +17,15 @@ import numpy as np
 
 from companion.automaton import LOCATION_NAMES
 from companion.controller import CompanionConst
+from companion.ground_ops import GroundConst
 from companion.load_control import LoadConst
 from companion.plan import plan, traj_const
 from longline import kernel as K
 from longline.vec import quat_normalize
 from mission.schema import Mission
 from sitl_plant.dynamics import PlantState
-from sitl_plant.params import attitude_const, plant_const
+from sitl_plant.params import attitude_const, plant_const, realism_const, sensor_const
+from sitl_plant.realistic import real_init_landed
 
 SETTLE_BAND = 0.02  # ±2 % of the true mass
 
@@ -46,6 +48,7 @@ class Setup:
     ev_kind: np.ndarray
     ev_value: np.ndarray
     ev_delta: np.ndarray
+    real: Any = None  # realistic plant: (s0, RealConst, SensorConst, sensor seed, latency steps)
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,29 +60,70 @@ class SimResult:
     wall_time_s: float
 
 
-def build(m: Mission) -> Setup:
-    tc = traj_const(m.betas, m.start, m.landing, m.phases == "transit")
+def realistic(m: Mission) -> bool:
+    """Does the mission fly the ``realistic`` plant model (slack cable, ground, rotors ...)?"""
+    plant = getattr(m, "plant", None)
+    return plant is not None and plant.model == "realistic"
+
+
+def ground_ops_on(m: Mission) -> bool:
+    """Locations 9-14 and the extended automaton (``companion.ground.enabled``; None: realistic)."""
+    on = m.companion.ground.enabled
+    return realistic(m) if on is None else on
+
+
+def companion_const(m: Mission) -> CompanionConst:
+    """The compiled controller's constants for mission ``m`` (also used by the companion)."""
+    ext = ground_ops_on(m)
+    tc = traj_const(m.betas, m.start, m.landing, m.phases == "transit", ext)
     c = m.companion
     lc = LoadConst(c.model.quad_mass_kg, c.model.cable_length_m, c.model.gravity_m_s2,
                    c.gains.k1, c.gains.k2, c.gains.k3, c.gains.k4, c.gains.nu, c.gains.c1,
                    c.estimator.min_mass_kg, c.estimator.max_mass_kg)
-    cc = CompanionConst(tc, lc, c.filters.accel_tau_s, c.filters.cable_ff_tau_s,
-                        c.filters.attitude_ff_tau_s)
+    g = c.ground
+    w = g.quad_pos_freq_rad_s
+    gc = GroundConst(ext, g.approach_speed_m_s, g.takeup_climb_m_s, g.taut_tolerance_m, g.lift_ramp_n_s,
+                     g.liftoff_detect_m, w * w, 2.0 * g.quad_pos_damping * w, g.quad_pos_ki_s3,
+                     math.radians(g.max_tilt_deg),
+                     g.settle_time_s, g.slack_drop_m, g.setdown_offset_m, g.move_speed_m_s,
+                     g.touchdown_speed_m_s, g.touchdown_time_s)
+    blend = realistic(m) if c.blend.enabled is None else c.blend.enabled
+    accel_ref = realistic(m) if c.filters.accel_source == "auto" else c.filters.accel_source == "reference"
+    t_max = c.model.max_thrust_n
+    if t_max is None:
+        t_max = 4.0 * m.plant.rotors.max_thrust_per_rotor_n if realistic(m) else math.inf
+    return CompanionConst(tc, lc, c.filters.accel_tau_s, c.filters.cable_ff_tau_s,
+                          c.filters.attitude_ff_tau_s, gc, blend, c.blend.omega_rad_s,
+                          c.blend.max_jerk_m_s3, t_max, accel_ref, c.filters.load_velocity_tau_s)
+
+
+def build(m: Mission) -> Setup:
+    cc = companion_const(m)
+    tc = cc.traj
+    c = m.companion
     yaw = math.atan2(tc.t[1], tc.t[0])
     quat = quat_normalize((math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)))
     zero = (0.0, 0.0, 0.0)
     s0 = PlantState(tc.start, zero, (0.0, 0.0, 1.0), zero, quat, zero)
     rate = m.sim.physics_rate_hz
-    p = plan(m.betas, m.start, m.landing, m.phases == "transit", m.sim.max_duration_s)
-    horizon = min(m.sim.max_duration_s, 1.5 * p.duration_s + m.sim.hold_after_touchdown_s + 20.0)
+    p = plan(m.betas, m.start, m.landing, m.phases == "transit", m.sim.max_duration_s,
+             extended=tc.extended)
+    horizon = min(m.sim.max_duration_s, 1.5 * p.duration_s + m.sim.hold_after_touchdown_s + 20.0
+                  + (60.0 if tc.extended else 0.0))  # + lift-off from and landing on the ground
     kinds = [K.EV_TIME if e.at_time_s is not None else K.EV_LOAD_ALONG for e in m.events]
     values = [e.at_time_s if e.at_time_s is not None else e.at_load_along_m for e in m.events]
+    real = None
+    if realistic(m):
+        rc = realism_const(m.plant, m.vehicle, m.start.z_m)
+        sc = sensor_const(m.plant.sensors)
+        s_real = real_init_landed(tc.start, m.vehicle.load_mass_kg, rc, yaw, m.plant.wind.seed)
+        real = (s_real, rc, sc, m.plant.sensors.seed, int(round(m.plant.sensors.latency_s * rate)))
     return Setup(s0, m.vehicle.load_mass_kg, c.estimator.initial_mass_kg, plant_const(m.vehicle),
                  attitude_const(m.autopilot, m.vehicle), cc, 1.0 / rate,
                  int(round(rate / c.rate_hz)), int(horizon * rate) + 1,
                  int(round(m.sim.hold_after_touchdown_s * rate)), m.betas.transit_end_m,
                  np.array(kinds, dtype=np.int64), np.array(values, dtype=np.float64),
-                 np.array([e.mass_change_kg for e in m.events], dtype=np.float64))
+                 np.array([e.mass_change_kg for e in m.events], dtype=np.float64), real)
 
 
 def run(m: Mission, setup: Setup | None = None) -> SimResult:
@@ -88,9 +132,15 @@ def run(m: Mission, setup: Setup | None = None) -> SimResult:
     log = np.empty((su.n_max, K.NCOL))
     ev_step = np.full(len(su.ev_kind), -1, dtype=np.int64)
     t0 = time.perf_counter()
-    n, status = K.simulate(su.s0, su.m_l0, su.m_hat0, su.pc, su.ac, su.cc, su.dt_s, su.ratio,
-                           su.n_max, su.hold_steps, su.transit_end_m, su.ev_kind, su.ev_value,
-                           su.ev_delta, ev_step, log)
+    if su.real is None:
+        n, status = K.simulate(su.s0, su.m_l0, su.m_hat0, su.pc, su.ac, su.cc, su.dt_s, su.ratio,
+                               su.n_max, su.hold_steps, su.transit_end_m, su.ev_kind, su.ev_value,
+                               su.ev_delta, ev_step, log)
+    else:
+        s0, rc, sc, seed, n_lat = su.real
+        n, status = K.simulate_real(s0, su.m_l0, su.m_hat0, rc, sc, seed, n_lat, su.ac, su.cc, su.dt_s,
+                                    su.ratio, su.n_max, su.hold_steps, su.transit_end_m, su.ev_kind,
+                                    su.ev_value, su.ev_delta, ev_step, log)
     wall = time.perf_counter() - t0
     return SimResult(m, log[:n], K.STATUS_NAMES[int(status)], tuple(int(x) for x in ev_step), wall)
 
@@ -130,7 +180,7 @@ def summarize(r: SimResult) -> dict[str, Any]:
     # columns a companion flying a real autopilot cannot know (moments, tension, true mass) may be
     # NaN; everything else must be finite
     unknowable = {c["tau_x_n_m"], c["tau_y_n_m"], c["tau_z_n_m"], c["tension_n"], c["mass_true_kg"],
-                  c["e_r_x"], c["e_r_y"], c["e_r_z"]}
+                  c["e_r_x"], c["e_r_y"], c["e_r_z"]} | {c[n] for n in K.COLUMNS[K.C_ROT:]}  # + plant extras
     known = [i for i in range(L.shape[1]) if i not in unknowable]
     finite = bool(np.all(np.isfinite(L[:, known])))
     max_err = float(np.max(e_p)) if len(t) else math.inf
@@ -165,6 +215,40 @@ def summarize(r: SimResult) -> dict[str, Any]:
         "peak_thrust_n": float(np.max(np.abs(L[:, c["thrust_n"]]))),
         "peak_moment_n_m": float(np.nanmax(np.abs(tau))) if np.any(np.isfinite(tau)) else None,
         "min_load_z_m": float(np.min(L[:, c["load_z_m"]])),
+        **_realistic_figures(r, L, c, loc),
+    }
+
+
+def _realistic_figures(r: SimResult, L: np.ndarray, c: dict, loc: np.ndarray) -> dict[str, Any]:
+    """Figures of the realistic plant: bodies vs the ground, rotors vs their limits, the mass
+    estimate in cruise (location 5, from 3 s after each mass change). ``{}`` for the paper plant."""
+    m = r.mission
+    if not realistic(m) or not len(L):
+        return {}
+    ground = m.start.z_m
+    rot = L[:, c["rotor1_n"]:c["rotor4_n"] + 1]
+    f_max, f_min = m.plant.rotors.max_thrust_per_rotor_n, m.plant.rotors.min_thrust_per_rotor_n
+    t = L[:, c["t_s"]]
+    changes = [t[k + 1] for k in r.event_steps if 0 <= k + 1 < len(t)]
+    cruise = loc == 5
+    for tc in changes:
+        cruise &= ~((t >= tc) & (t < tc + 3.0))
+    m_true, m_hat = L[:, c["mass_true_kg"]], L[:, c["mass_est_kg"]]
+    err = np.abs(m_hat[cruise] - m_true[cruise]) / m_true[cruise] if cruise.any() else np.array([])
+    quad_low = L[:, c["quad_z_m"]] - m.plant.ground.skid_height_m
+    return {
+        "plant_model": "realistic",
+        "min_body_z_m": float(min(np.min(L[:, c["load_z_m"]]), np.min(quad_low)) - ground),
+        "max_rotor_thrust_n": float(np.max(rot)),
+        "min_rotor_thrust_n": float(np.min(rot)),
+        "rotor_limits_n": [f_min, f_max],
+        "rotors_within_limits": bool(np.all(rot <= f_max + 1e-9) and np.all(rot >= f_min - 1e-9)),
+        "rotor_saturated_fraction": float(np.mean(np.any(rot >= f_max - 1e-6, axis=1))),
+        "max_tension_n": float(np.max(L[:, c["tension_n"]])),
+        "min_tension_n": float(np.min(L[:, c["tension_n"]])),
+        "mass_cruise_max_error_pct": float(100.0 * np.max(err)) if len(err) else None,
+        "mass_cruise_mean_error_pct": float(100.0 * np.mean(err)) if len(err) else None,
+        "quad_landed_disarmed": bool(loc[-1] == 14),
     }
 
 

@@ -23,7 +23,7 @@ from pydantic import Field, ValidationError, model_validator
 
 from companion.params import Betas, CompanionParams
 from longline.params import Params, param
-from sitl_plant.params import AutopilotParams, VehicleParams
+from sitl_plant.params import AutopilotParams, RealismParams, VehicleParams
 
 SCHEMA = "longline.mission/1"
 
@@ -83,6 +83,7 @@ class Mission(Params):
     vehicle: VehicleParams = VehicleParams()
     autopilot: AutopilotParams = AutopilotParams()
     companion: CompanionParams = CompanionParams()
+    plant: RealismParams = RealismParams()
     sim: SimParams = SimParams()
 
 
@@ -122,8 +123,20 @@ class Mission(Params):
                              f"point ({self.distance_m:.2f} m along the track)")
         from companion.plan import plan  # local: the plan needs the compiled automaton
 
+        ext = self.companion.ground.enabled
+        ext = self.plant.model == "realistic" if ext is None else ext
+        if ext and self.companion.ground.setdown_offset_m >= self.vehicle.cable_length_m:
+            raise ValueError("companion.ground.setdown_offset_m: must be below the cable length "
+                             f"({self.vehicle.cable_length_m:g} m), or the quad drags the load when it lands")
+        if self.plant.model == "realistic":
+            from sitl_plant.params import realism_const
+
+            try:
+                realism_const(self.plant, self.vehicle, self.start.z_m)
+            except ValueError as err:
+                raise ValueError(f"plant.{str(err).removeprefix('realism.')}") from None
         p = plan(self.betas, self.start, self.landing, self.phases == "transit",
-                 self.sim.max_duration_s)
+                 self.sim.max_duration_s, extended=ext)
         if not self.phases == "transit":
             if p.min_height_m < self.betas.final_height_m - 1e-9:
                 raise ValueError(
@@ -157,6 +170,11 @@ def _mapping(loader: _Loader, node: yaml.MappingNode, deep: bool = False) -> dic
     keys = set()
     for key_node, _ in node.value:
         key = loader.construct_object(key_node, deep=deep)
+        try:
+            hash(key)
+        except TypeError:  # a sequence or mapping as a key (``? [1, 2]``)
+            raise yaml.constructor.ConstructorError(None, None, f"a {type(key).__name__} cannot be a key",
+                                                    key_node.start_mark) from None
         if key in keys:
             raise yaml.constructor.ConstructorError(None, None, f"duplicate key {key!r}",
                                                     key_node.start_mark)
@@ -188,21 +206,53 @@ def parse_mission(data: Any, source: str = "mission") -> Mission:
         raise MissionError(f"{source}: invalid mission\n{_format(err)}") from None
 
 
+MAX_TEXT_CHARS = 1_000_000  # a mission is a few kB
+MAX_NESTING = 64  # brackets/braces: the schema nests 4 deep
+_BRACKET = re.compile(r"[\[\]{}]")
+
+
+def parse_text(text: str, source: str, fmt: Literal["json", "yaml"], what: str | None = None) -> dict:
+    """Parse mission text (JSON, or YAML with the loader above) that must hold a mapping;
+    ``MissionError`` names the problem (``what``: the format's name in it) and nothing else
+    escapes (tests/test_fuzz.py)."""
+    what = what or ("JSON" if fmt == "json" else "YAML")
+    if not text.strip():
+        raise MissionError(f"{source}: empty (a mission is a mapping of fields)")
+    if len(text) > MAX_TEXT_CHARS:
+        raise MissionError(f"{source}: {len(text)} characters; a mission has at most {MAX_TEXT_CHARS}")
+    depth = deepest = 0
+    for m in _BRACKET.finditer(text):  # PyYAML spends seconds on a few thousand '[' before it fails
+        depth += 1 if m.group() in "[{" else -1
+        deepest = max(deepest, depth)
+    if deepest > MAX_NESTING:
+        raise MissionError(f"{source}: not valid {what}: nested too deeply ({deepest} > {MAX_NESTING} brackets)")
+    try:
+        data = json.loads(text) if fmt == "json" else yaml.load(text, Loader=_Loader)  # noqa: S506
+    except (yaml.YAMLError, json.JSONDecodeError) as err:
+        raise MissionError(f"{source}: not valid {what}: {err}") from None
+    except RecursionError:
+        raise MissionError(f"{source}: not valid {what}: nested too deeply") from None
+    except Exception as err:  # noqa: BLE001 - Python's limit on integer digits, and whatever
+        # PyYAML's constructors raise on a bad tagged scalar (ValueError for ``!!int 0x``,
+        # TypeError for ``!!map [1]``, AttributeError for an empty ``!!timestamp``): not valid
+        raise MissionError(f"{source}: not valid {what}: {type(err).__name__}: {err}") from None
+    if not isinstance(data, dict):
+        raise MissionError(f"{source}: a mapping of fields is expected, got {type(data).__name__}")
+    return data
+
+
 def read_mapping(path: Path) -> dict:
     """Parse a YAML or JSON file that must hold a mapping; ``MissionError`` names the problem."""
     try:
         text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as err:
+        raise MissionError(f"{path}: not UTF-8 text (byte {err.object[err.start]:#04x} at offset {err.start})") \
+            from None
     except OSError as err:
         raise MissionError(f"{path}: cannot read: {err.strerror or err}") from None
     if not text.strip():
         raise MissionError(f"{path}: empty file (a mission is a mapping of fields)")
-    try:
-        data = json.loads(text) if path.suffix == ".json" else yaml.load(text, Loader=_Loader)  # noqa: S506
-    except (yaml.YAMLError, json.JSONDecodeError) as err:
-        raise MissionError(f"{path}: not valid {'JSON' if path.suffix == '.json' else 'YAML'}: {err}") from None
-    if not isinstance(data, dict):
-        raise MissionError(f"{path}: a mapping of fields is expected, got {type(data).__name__}")
-    return data
+    return parse_text(text, str(path), "json" if path.suffix == ".json" else "yaml")
 
 
 def load_mission(path: str | Path) -> Mission:

@@ -1,0 +1,150 @@
+"""Issue 6, controller side: locations 9-14 (lift-off from and landing on real ground), the
+extended automaton's 11 M0V-R0F (landing from any cruise speed), blending, the mass-estimate
+freeze and anti-windup rules, and the paper-mass mission on the realistic plant."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from companion import automaton as am
+from companion.blend import blend_init, blend_step
+from companion.controller import companion_init, companion_step
+from companion.params import Betas
+from companion.plan import plan
+from longline import kernel as K
+from longline import sim
+from longline.kernel import measure
+from mission.examples import EXAMPLES
+from mission.schema import MissionError, PointM, load_mission, parse_mission
+
+C = {n: i for i, n in enumerate(K.COLUMNS)}
+FAST = Betas(cruise_speed_m_s=3.5, forward_accel_m_s2=0.35, forward_decel_m_s2=0.35)
+
+
+def test_extended_automaton_lands_from_3_5_m_s_above_the_ground():
+    paper = plan(FAST, PointM(), PointM(x_m=45.0), False, 400.0, extended=False)
+    ext = plan(FAST, PointM(), PointM(x_m=45.0), False, 400.0, extended=True)
+    assert paper.min_height_m < -0.3  # the paper's automaton commands the load into the ground
+    assert am.M0V_R0F in ext.locations and ext.locations[-1] == am.FA_HLZ
+    assert ext.min_height_m >= 0.0
+    assert ext.final_along_m == pytest.approx(45.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("speed", [0.25, 0.35, 0.45])
+def test_extended_automaton_is_the_papers_at_the_papers_speeds(speed):
+    b = Betas(cruise_speed_m_s=speed)
+    a = plan(b, PointM(), PointM(x_m=10.0), False, 300.0, extended=False)
+    e = plan(b, PointM(), PointM(x_m=10.0), False, 300.0, extended=True)
+    assert a == e  # 11 -> 6 is taken in the same step: same locations, same timing
+
+
+def test_fast_full_landing_is_valid_only_with_ground_operations():
+    base = {"schema": "longline.mission/1", "phases": "full", "landing_point": {"x_m": 45.0},
+            "betas": {"cruise_speed_m_s": 3.5, "forward_accel_m_s2": 0.35, "forward_decel_m_s2": 0.35}}
+    with pytest.raises(MissionError, match="cruise_speed_m_s"):
+        parse_mission(dict(base))
+    m = parse_mission(dict(base, plant={"model": "realistic"}))
+    assert sim.ground_ops_on(m)
+
+
+def test_blending_makes_the_acceleration_continuous_with_bounded_jerk():
+    dt, w, jmax = 0.004, 2.0, 1.0
+    st = blend_init((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    acc, t = [], 0.0
+    for _ in range(int(12.0 / dt)):  # a reference that starts accelerating at 0.3 m/s^2
+        st = blend_step(st, (0.15 * t * t, 0.0, 0.0), (0.3 * t, 0.0, 0.0), (0.3, 0.0, 0.0), dt, w, jmax)
+        t += dt
+        acc.append(st.a[0])
+    jerk = np.abs(np.diff(acc)) / dt
+    assert jerk.max() <= jmax + 1e-9
+    assert st.a[0] == pytest.approx(0.3, abs=1e-4)  # constant acceleration is followed exactly
+    assert st.p[0] == pytest.approx(0.15 * t * t, abs=1e-4)
+    assert st.v[0] == pytest.approx(0.3 * t, abs=1e-5)
+
+
+def _paper_state(mission="paper-mass.yaml", **cc_changes):
+    m = load_mission(EXAMPLES / mission)
+    su = sim.build(m)
+    cc = su.cc._replace(**cc_changes)
+    meas = measure(su.s0, su.pc)
+    return cc, meas, companion_init(meas, 0.05, cc)
+
+
+def test_estimator_integrates_without_a_thrust_limit():
+    cc, meas, st = _paper_state()
+    for _ in range(50):  # the reference climbs away from the resting load: eq (34) raises m̂
+        st, sp, dg = companion_step(st, meas, 0.004, cc)
+    assert st.m_hat > 0.05 and not dg.frozen
+
+
+def test_anti_windup_freezes_the_estimate_while_the_thrust_is_clipped():
+    cc, meas, st = _paper_state(thrust_max_n=1.0)
+    for _ in range(50):
+        st, sp, dg = companion_step(st, meas, 0.004, cc)
+        assert sp.thrust_n <= 1.0
+    assert st.m_hat == 0.05 and dg.frozen
+
+
+@pytest.fixture(scope="module")
+def realistic():
+    m = load_mission(EXAMPLES / "paper-mass-realistic.yaml")
+    r = sim.run(m)
+    return m, r, sim.summarize(r)
+
+
+def test_realistic_paper_mass_starts_landed_with_a_slack_cable(realistic):
+    _, r, _ = realistic
+    row = r.log[0]
+    assert row[C["location"]] == 9
+    assert row[C["quad_on_ground"]] == 1.0 and row[C["load_on_ground"]] == 1.0
+    assert row[C["cable_taut"]] == 0.0 and row[C["tension_n"]] == 0.0
+
+
+def test_realistic_paper_mass_lands_within_5_cm_with_everything_inside_limits(realistic):
+    m, r, s = realistic
+    assert s["status"] == "completed" and s["stable"]
+    assert s["locations_visited"] == [9, 10, 1, 2, 4, 5, 6, 7, 8, 12, 13, 14]
+    assert s["landing_error_m"] < 0.05
+    assert s["min_body_z_m"] >= -1e-9  # no body below the ground, ever
+    assert s["rotors_within_limits"]
+    assert s["min_tension_n"] >= 0.0  # the cable only pulls
+    assert s["quad_landed_disarmed"]
+    assert s["mass_cruise_mean_error_pct"] < 5.0
+    assert m.plant.wind.mean_speed_m_s == 1.0 and m.plant.wind.turbulence_sigma_m_s > 0
+    assert m.plant.sensors.latency_s > 0 and m.plant.rotors.motor_time_constant_s > 0
+
+
+def test_mass_estimate_is_frozen_on_the_ground_and_seeded_at_lift_off(realistic):
+    m, r, _ = realistic
+    loc, m_hat, frozen = r.log[:, C["location"]], r.log[:, C["mass_est_kg"]], r.log[:, C["mass_frozen"]]
+    ground = np.isin(loc, (9, 10))
+    assert np.all(m_hat[ground] == m.companion.estimator.initial_mass_kg)
+    assert np.all(frozen[np.isin(loc, (9, 10, 12, 13, 14))] == 1.0)
+    first_lo = int(np.argmax(loc == 1))
+    # the lift ramp at lift-off is the load's weight: the first estimate is within 30 % of it
+    assert m_hat[first_lo + 10] == pytest.approx(m.vehicle.load_mass_kg, rel=0.3)  # next control step
+
+
+def test_lift_off_waits_for_a_taut_cable_and_the_load_leaving_the_ground(realistic):
+    _, r, _ = realistic
+    loc = r.log[:, C["location"]]
+    i10, i1 = int(np.argmax(loc == 10)), int(np.argmax(loc == 1))
+    d = np.linalg.norm(r.log[:, C["quad_x_m"]:C["quad_z_m"] + 1] - r.log[:, C["load_x_m"]:C["load_z_m"] + 1], axis=1)
+    assert d[i10] >= 0.75 - 0.02 - 0.005  # 10 starts at the taut tolerance (with sensor noise) ...
+    assert np.any(r.log[i10:i1, C["cable_taut"]] == 1.0)  # ... the plant's cable goes taut in 10
+    assert np.all(r.log[:i10, C["load_z_m"]] == 0.0)  # ... and the load is untouched until then
+    assert r.log[i1, C["load_on_ground"]] == 0.0 and r.log[i1, C["load_z_m"]] > 0.0
+
+
+def test_paper_results_are_unchanged():
+    """The paper plant and the paper's automaton reproduce the core issue's numbers exactly."""
+    s = sim.summarize(sim.run(load_mission(EXAMPLES / "paper-mass.yaml")))
+    assert s["mass_settle_s"] == [2.192, 1.219]
+    assert s["landing_error_m"] == pytest.approx(0.0006038619429702408, rel=1e-9)
+    assert s["peak_thrust_n"] == pytest.approx(5.849051660938236, rel=1e-9)
+    assert s["max_psi_r"] == pytest.approx(0.06384297972921514, rel=1e-9)
+    assert s["locations_visited"] == [1, 2, 4, 5, 6, 7, 8]
+    assert "plant_model" not in s and math.isfinite(s["peak_moment_n_m"])
