@@ -65,3 +65,84 @@ def figure5(runs: list[tuple[str, np.ndarray]], path: Path, title: str = "",
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def heatmap(axes, rows: list[dict], path: Path, title: str = "", threshold_m: float = 0.05,
+            max_error_m: float = 10.0) -> None:
+    """A grid sweep's landing error (colour, log scale) and success (markers) over its first two
+    axes (x, y), one panel per combination of the others (up to two: panel rows, panel columns).
+
+    ``axes``: objects with ``path``, ``values``, ``symbol``, ``unit`` and ``label(v)``
+    (``longline.sweep.Axis``); ``rows``: ``sweep.json`` rows (axis paths, ``status``,
+    ``landing_error_m``, ``success``). Hatched: not flown (the mission was invalid); grey: flown
+    but no landing (timeout, diverged, transit-only or a failed run); errors above
+    ``max_error_m`` share the colour past the bar's end."""
+    from matplotlib.colors import LogNorm
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch, Rectangle
+
+    x, y, rest = axes[0], axes[1], list(axes[2:])
+    pr = rest[0] if len(rest) >= 1 else None
+    pc = rest[1] if len(rest) >= 2 else None
+    nr, nc = (len(pr.values) if pr else 1), (len(pc.values) if pc else 1)
+    def err_of(r):
+        e = r.get("landing_error_m")
+        return e if e is not None and np.isfinite(e) else None
+
+    errs = [e for e in map(err_of, rows) if e is not None and e > 0]
+    lo = max(min(errs), 1e-5) if errs else threshold_m / 10
+    hi = min(max(max(errs) if errs else threshold_m, threshold_m * 2, lo * 10), max_error_m)
+    norm, cmap = LogNorm(lo, hi), plt.get_cmap("viridis").with_extremes(over="#f4a6a6")
+    height_in = 2.8 * nr + (1.2 if nc > 1 else 1.6)
+    fig, grid = plt.subplots(nr, nc, figsize=(max(3.4 * nc + 1.6, 6.4), height_in), squeeze=False,
+                             sharex=True, sharey=True)
+    mesh = None
+    for i in range(nr):
+        for j in range(nc):
+            ax = grid[i][j]
+            sel = [r for r in rows
+                   if (pr is None or r[pr.path] == pr.values[i]) and (pc is None or r[pc.path] == pc.values[j])]
+            z = np.full((len(y.values), len(x.values)), np.nan)
+            for r in sel:
+                xi, yi = x.values.index(r[x.path]), y.values.index(r[y.path])
+                e = err_of(r)
+                if e is not None:
+                    z[yi, xi] = max(e, lo)
+                if r["status"] == "invalid":
+                    ax.add_patch(Rectangle((xi - 0.5, yi - 0.5), 1, 1, facecolor="0.92", edgecolor="0.55",
+                                           hatch="///", lw=0.0))
+                elif e is None:
+                    ax.add_patch(Rectangle((xi - 0.5, yi - 0.5), 1, 1, facecolor="0.55", lw=0.0))
+                if r["status"] != "invalid":
+                    ok = bool(r.get("success"))
+                    ax.plot(xi, yi, marker="o" if ok else "X", ms=7 if ok else 8, ls="none",
+                            mfc="white" if ok else "red", mec="black", mew=0.8)
+            mesh = ax.pcolormesh(np.arange(len(x.values) + 1) - 0.5, np.arange(len(y.values) + 1) - 0.5,
+                                 np.ma.masked_invalid(z), cmap=cmap, norm=norm, zorder=0)
+            ax.set_xlim(-0.5, len(x.values) - 0.5)
+            ax.set_ylim(-0.5, len(y.values) - 0.5)
+            ax.set_xticks(range(len(x.values)), [f"{v:g}" for v in x.values], fontsize=7)
+            ax.set_yticks(range(len(y.values)), [f"{v:g}" for v in y.values], fontsize=7)
+            parts = [a.label(a.values[k]) for a, k in ((pr, i), (pc, j)) if a is not None]
+            n_ok = sum(1 for r in sel if r.get("success"))
+            ax.set_title((", ".join(parts) + "  " if parts else "") + f"[{n_ok}/{len(sel)} ok]",
+                         fontsize=8, loc="left")
+            if i == nr - 1:
+                ax.set_xlabel(x.symbol + (f" [{x.unit}]" if x.unit else ""), fontsize=8)
+            if j == 0:
+                ax.set_ylabel(y.symbol + (f" [{y.unit}]" if y.unit else ""), fontsize=8)
+    top, bottom = 1 - 0.5 / height_in, (0.75 if nc > 1 else 1.1) / height_in
+    fig.subplots_adjust(bottom=bottom, top=top, left=0.07, right=0.86, hspace=0.4, wspace=0.1)
+    cb = fig.colorbar(mesh, cax=fig.add_axes((0.88, bottom, 0.018, top - bottom)), extend="max")
+    cb.set_label("landing error [m] (log)", fontsize=8)
+    cb.ax.axhline(threshold_m, color="red", lw=1.2)
+    cb.ax.tick_params(labelsize=7)
+    handles = [Line2D([], [], marker="o", ls="none", mfc="white", mec="black", label="success"),
+               Line2D([], [], marker="X", ls="none", mfc="red", mec="black", label="failed"),
+               Patch(facecolor="0.92", edgecolor="0.55", hatch="///", label="invalid (not flown)"),
+               Patch(facecolor="0.55", label="no landing"),
+               Line2D([], [], color="red", lw=1.2, label=f"success threshold {threshold_m:g} m")]
+    fig.legend(handles=handles, loc="lower center", ncol=5 if nc > 1 else 3, fontsize=7, frameon=False)
+    fig.suptitle(title, fontsize=10, y=1 - 0.15 / height_in)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
