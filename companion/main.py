@@ -17,9 +17,10 @@ from mission.schema import Mission
 def run_companion(mavlink_url: str, vehicle: str, profile: str, mission: Mission | None, autostart: bool,
                   out_dir: Path | None, exit_when_done: bool, zenoh_args: dict[str, Any] | None,
                   rate_hz: float | None = None, load_source: str = "odometry",
-                  load_rate_hz: float | None = None, load_key: str | None = None) -> dict | None:
+                  load_rate_hz: float | None = None, load_key: str | None = None,
+                  signing_key: bytes | None = None) -> dict | None:
     warm_up()
-    link = MavlinkLink(mavlink_url, load_source=load_source)
+    link = MavlinkLink(mavlink_url, load_source=load_source, signing_key=signing_key)
     bus = None
     if zenoh_args is not None:
         from companion.bus import ZenohBus
@@ -37,6 +38,8 @@ def run_companion(mavlink_url: str, vehicle: str, profile: str, mission: Mission
         return comp.run()
     finally:
         link.close()
+        if link.verifier is not None:
+            print(f"[companion] signing counters: {link.verifier.counters.as_dict()}", file=sys.stderr, flush=True)
         if bus is not None:
             bus.close()
 
@@ -48,12 +51,25 @@ def warm_up() -> None:
     from mission.examples import EXAMPLES
     from mission.schema import load_mission
 
-    from companion.controller import Measurement, companion_init, companion_step
+    from companion.controller import companion_init, companion_step
 
     su = build(load_mission(EXAMPLES / "paper-velocity.yaml"))
     s = su.s0
-    meas = Measurement(s.p_l, s.v_l, s.q, s.w_c, s.quat)
+    from longline.kernel import measure
+
+    meas = measure(s, su.pc)
     companion_step(companion_init(meas, 0.0, su.cc), meas, 0.004, su.cc)
+    # the compiled helpers the flight's first log row and measurement call: compiling one on first
+    # use (mat_frob2 ~0.7 s) stalled the setpoint stream right after take-off (docs/faults.md)
+    from longline import vec as v
+
+    r = v.quat_to_mat(s.quat)
+    a, b = (0.1, 0.2, 0.9), (0.0, 0.0, 1.0)
+    v.vee_skew_part(v.mat_t_mul(r, r))
+    v.mat_frob2(v.mat_sub(r, r))
+    v.mat_col(r, 2)
+    v.normalize(v.axpy(0.5, v.cross(a, b), v.proj_perp(b, v.scale(2.0, v.sub(a, b)))))
+    v.dot(a, b) + v.norm(a)
 
 
 def _req(kind: str, payload: Any):
@@ -65,18 +81,26 @@ def _req(kind: str, payload: Any):
 def plant_config_for(m: Mission) -> dict:
     """The plant's config for a mission flown by ``longline fly`` (its truth sections)."""
     return {"vehicle": m.vehicle.model_dump(), "autopilot": m.autopilot.model_dump(),
-            "physics_rate_hz": m.sim.physics_rate_hz,
+            "realism": m.plant.model_dump(), "physics_rate_hz": m.sim.physics_rate_hz,
             "lockstep_period_ms": int(round(1000.0 / m.companion.rate_hz))}
 
 
-def fly(mission_path: Path, m: Mission, out: Path, realtime: bool, port: int, vehicle: str) -> dict | None:
+def fly(mission_path: Path, m: Mission, out: Path, realtime: bool, port: int, vehicle: str,
+        signing_key_file: Path | None = None) -> dict | None:
     """Plant and companion as separate processes on loopback; returns the companion's summary.
 
     The children run with ``python -P`` so that a ``mission/`` folder in the working directory
-    (e.g. a copy of the examples) cannot shadow the installed ``mission`` package."""
+    (e.g. a copy of the examples) cannot shadow the installed ``mission`` package. A signing
+    key reaches them through the environment, never their command line: ``signing_key_file``
+    as ``LONGLINE_MAVLINK_KEY_FILE``, else whatever key variable this process has."""
+    from longline.signing import ENV_KEY, ENV_KEY_FILE
+
     out.mkdir(parents=True, exist_ok=True)
     (out / "plant-config.json").write_text(json.dumps(plant_config_for(m), indent=2) + "\n")
     env = dict(os.environ, MAVLINK20="1")
+    if signing_key_file is not None:
+        env.pop(ENV_KEY, None)
+        env[ENV_KEY_FILE] = str(Path(signing_key_file).resolve())
     clock = "realtime" if realtime else "lockstep"
     plant = subprocess.Popen([sys.executable, "-P", "-m", "longline", "plant", "--mavlink", f"udpin://127.0.0.1:{port}",
                               "--clock", clock, "--config", str(out / "plant-config.json"),
