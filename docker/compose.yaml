@@ -7,7 +7,17 @@
 # Configuration by environment (defaults below): VEHICLE, LOAD_MASS_KG, PLANT_CLOCK,
 # GCS_HOST (where QGroundControl listens on udp 14550), ROUTER_IMAGE / ROUTER_COMMAND
 # (eclipse/zenoh by default; docker/local.env selects `longline router`), LONGLINE_IMAGE,
-# LONGLINE_BASE. Missions are mounted from ../mission/examples at /missions.
+# LONGLINE_BASE, ZENOH_SECURITY (default ./zenoh). Missions are mounted from
+# ../mission/examples at /missions.
+#
+# Zenoh is secured by default (docs/security.md, "Zenoh access control"): the router loads
+# zenoh/router.json5 (user/password authentication, access rules by role), the companion
+# authenticates as `vehicle`, the health check and the monitor as `observer`; commands from
+# outside need the operator's credentials:
+#   longline cmd start --vehicle vehicle1 --zenoh tcp/HOST:7447 --zenoh-credentials docker/zenoh/operator.cred
+# The files in zenoh/ are EXAMPLES with public passwords: issue your own (longline
+# zenoh-credentials) into another folder and set ZENOH_SECURITY to it, or replace them. They
+# must be mode 600 (a git checkout makes them 644): chmod 600 docker/zenoh/users.txt docker/zenoh/*.cred
 version: "3.8"
 
 x-longline: &longline
@@ -28,7 +38,13 @@ x-longline: &longline
 services:
   router:
     image: ${ROUTER_IMAGE:-eclipse/zenoh:1.10.2}
-    command: ${ROUTER_COMMAND:-}
+    # zenohd (the upstream image) takes the same config; it resolves the relative dictionary
+    # path against its working directory, hence working_dir
+    command: ${ROUTER_COMMAND:--c /etc/longline/zenoh/router.json5}
+    working_dir: /etc/longline/zenoh
+    volumes:
+      - ${ZENOH_SECURITY:-./zenoh}/router.json5:/etc/longline/zenoh/router.json5:ro
+      - ${ZENOH_SECURITY:-./zenoh}/users.txt:/etc/longline/zenoh/users.txt:ro
     ports:
       - "7447:7447/tcp"        # Zenoh clients outside (longline mission upload --zenoh tcp/HOST:7447)
     stop_grace_period: 5s
@@ -55,14 +71,20 @@ services:
     <<: *longline
     command: >-
       companion --mavlink udpout://plant:14540 --vehicle ${VEHICLE:-vehicle1}
-      --zenoh tcp/router:7447 --out /data/flight
+      --zenoh tcp/router:7447 --zenoh-credentials /etc/longline/zenoh/vehicle.cred --out /data/flight
+    volumes:
+      - logs:/data
+      - ../mission/examples:/missions:ro
+      - ${ZENOH_SECURITY:-./zenoh}/vehicle.cred:/etc/longline/zenoh/vehicle.cred:ro
+      - ${ZENOH_SECURITY:-./zenoh}/observer.cred:/etc/longline/zenoh/observer.cred:ro
     depends_on:
       plant:
         condition: service_healthy
       router:
         condition: service_started
     healthcheck:
-      test: ["CMD-SHELL", "longline cmd status --vehicle $$VEHICLE --zenoh tcp/router:7447 --timeout-s 3"]
+      # `cmd status` is read-only (telemetry/status): the observer's credentials are enough
+      test: ["CMD-SHELL", "longline cmd status --vehicle $$VEHICLE --zenoh tcp/router:7447 --zenoh-credentials /etc/longline/zenoh/observer.cred --timeout-s 3"]
       interval: 5s
       timeout: 15s
       retries: 12
@@ -72,7 +94,11 @@ services:
     <<: *longline
     profiles: ["monitor"]
     command: >-
-      monitor --vehicle ${VEHICLE:-vehicle1} --zenoh tcp/router:7447 --record /data/telemetry.csv
+      monitor --vehicle ${VEHICLE:-vehicle1} --zenoh tcp/router:7447
+      --zenoh-credentials /etc/longline/zenoh/observer.cred --record /data/telemetry.csv
+    volumes:
+      - logs:/data
+      - ${ZENOH_SECURITY:-./zenoh}/observer.cred:/etc/longline/zenoh/observer.cred:ro
     depends_on:
       - companion
     tty: true

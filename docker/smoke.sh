@@ -4,6 +4,8 @@
 # wheels, bring the stack up, upload the example mission over Zenoh from the host, start it,
 # wait for the landing and check summary.json in the log volume; then fly again and cut the
 # companion off the network mid-flight: the plant's failsafe must land. Always tears down.
+# Zenoh is secured (docker/zenoh/, docs/security.md): the host's commands use the operator's
+# example credentials; a client without credentials and an observer are refused.
 #   docker/smoke.sh            exit 0 pass, 1 fail, 77 no Docker engine
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -18,6 +20,10 @@ vehicle=smoke1
 zenoh=tcp/127.0.0.1:${SMOKE_ZENOH_PORT:-7447}
 compose=("${compose_bin[@]}" -p "$project" -f "$here/docker/compose.yaml" --env-file "$here/docker/local.env")
 export VEHICLE=$vehicle PLANT_CLOCK=${PLANT_CLOCK:-lockstep}
+zdir=${ZENOH_SECURITY:-$here/docker/zenoh}
+export ZENOH_SECURITY=$zdir
+chmod 600 "$zdir"/users.txt "$zdir"/*.cred   # a git checkout makes them 644; they are refused so
+export LONGLINE_ZENOH_CREDENTIALS=$zdir/operator.cred
 say() { printf '[smoke %5ss] %s\n' "$(( $(date +%s) - t_start ))" "$*"; }
 t_start=$(date +%s)
 deadline() { [ "$(date +%s)" -lt "$1" ] || { say "FAIL: $2"; exit 1; }; }
@@ -42,6 +48,11 @@ until [ "$(docker inspect -f '{{.State.Health.Status}}' "$("${compose[@]}" ps -q
   sleep 2
 done
 say "stack healthy after $(( $(date +%s) - t_up )) s"
+rc=0; env -u LONGLINE_ZENOH_CREDENTIALS longline cmd status --vehicle "$vehicle" --zenoh "$zenoh" --timeout-s 5 >/dev/null 2>&1 || rc=$?
+[ "$rc" -eq 3 ] || { say "FAIL: a client without credentials got exit $rc, not 3 (refused)"; exit 1; }
+rc=0; longline cmd start --vehicle "$vehicle" --zenoh "$zenoh" --zenoh-credentials "$zdir/observer.cred" --timeout-s 5 >/dev/null 2>&1 || rc=$?
+[ "$rc" -eq 1 ] || { say "FAIL: an observer's start got exit $rc, not 1 (refused)"; exit 1; }
+say "security ok: no credentials refused (exit 3), an observer's start refused (exit 1)"
 
 status() { longline cmd status --vehicle "$vehicle" --zenoh "$zenoh" --timeout-s 5 2>/dev/null || true; }
 longline mission upload mission/examples/paper-mass.yaml --vehicle "$vehicle" --zenoh "$zenoh"
