@@ -4,7 +4,12 @@ State machine (``Companion.phase``)::
 
     connecting -> idle -(mission + start)-> starting -> flying -> landing -> idle | done
                       any flying phase -(abort)-> landing (hold, then land)   -(land)-> landing
-    link-lost: no heartbeat for 3 s — stop commanding, report; back when heartbeats return
+    link-lost: no heartbeat for 3 s — stop commanding, report; when heartbeats return: idle
+      (disarmed), landing (its land command was out) or vehicle-busy
+    vehicle-busy: the vehicle is armed in a flight this process is not flying (found so at
+      start-up, armed while idle, back from link-lost): report it, command nothing, refuse
+      start, drop --start; land -> landing; abort -> landing (hold, then land), or a disarm on
+      the ground; -> idle once it is disarmed (docs/companion.md "Restart mid-flight")
 
 Time comes from the autopilot's stamps (``time_boot_ms`` / ``time_usec`` of the state it
 reports), never from the companion's clock: the control law runs once per load report whose
@@ -33,7 +38,7 @@ import numpy as np
 
 from companion.controller import Measurement, companion_init, companion_step
 from companion.mavlink_link import M, MavlinkLink
-from companion.profiles import PROFILES, Profile
+from companion.profiles import PROFILES, Profile, land_custom_mode, mode_name
 from longline import kernel as K
 from longline import vec as v
 from mission.schema import Mission
@@ -50,7 +55,9 @@ STATE_FIELDS = ("t_s", "load_x_m", "load_y_m", "load_z_m", "load_vx_m_s", "load_
                 "qd_x", "qd_y", "qd_z", "mass_est_kg", "mass_true_kg", "thrust_n", "psi_q", "psi_r",
                 "load_pos_err_m")
 ACK_HOLD_S = 0.2
+OFF_LOCATION = 14  # companion.ground_ops.OFF: motors off
 ABORT_HOLD_S = 2.0
+BUSY = "vehicle-busy"  # the phase of an armed vehicle this process is not flying
 
 
 class RequestError(ValueError):
@@ -124,6 +131,9 @@ class Companion:
         self._wall0 = time.perf_counter()
         self.deadline_misses = 0
         self.ctrl_periods = 0
+        self._busy_seen: tuple | None = None  # vehicle-busy: the vehicle state last reported
+        self._busy_landing = False  # landing (or abort) commanded for a vehicle found busy
+        self._journal = None  # companion.journal.CsvJournal of the flight in progress
 
     # ---------------------------------------------------------------- requests (any thread)
     def submit(self, kind: str, payload: Any, timeout: float = 5.0) -> tuple[bool, str]:
@@ -160,12 +170,16 @@ class Companion:
 
             self.setup = build(m)
             self.mission = m
-            self.event("mission", f"mission {m.name!r} accepted")
-            return f"mission {m.name!r} accepted"
+            note = " (kept: start is refused until the busy vehicle is disarmed)" if self.phase == BUSY else ""
+            self.event("mission", f"mission {m.name!r} accepted{note}")
+            return f"mission {m.name!r} accepted{note}"
         cmd, args = r.payload
         if cmd == "status":
             return self.status_text()
         if cmd == "start":
+            if self.phase == BUSY or (self.phase == "idle" and self.link.view.armed):
+                raise RequestError(f"start refused: the vehicle is already armed ({self.vehicle_text()}) in a "
+                                   "flight this companion did not start; land it (land) and let it disarm first")
             if self.mission is None:
                 raise RequestError("start refused: no mission uploaded")
             if self.phase == "connecting":
@@ -206,6 +220,14 @@ class Companion:
                                    f"the flyable minimum {MIN_FLYABLE_LOAD_KG} kg (docs/control.md)")
             self._release(float(amount), "command")
             return "release-load accepted"
+        if cmd == "abort" and self.phase == BUSY:
+            return self._busy_abort()
+        if cmd == "land" and self.phase == BUSY:
+            if self.link.view.landed_state == M.MAV_LANDED_STATE_ON_GROUND:
+                raise RequestError("land refused: the vehicle is armed on the ground; abort disarms it")
+            self._busy_landing = True
+            self._land("land command for the vehicle found busy")
+            return "land accepted"
         if cmd == "abort":
             if self.phase not in ("starting", "flying"):
                 raise RequestError(f"abort refused: the vehicle is {self.phase}")
@@ -220,7 +242,20 @@ class Companion:
 
     def status_text(self) -> str:
         return (f"phase={self.phase} mission={self.mission.name if self.mission else None} "
-                f"location={self.location} armed={self.link.view.armed}")
+                f"location={self.location} armed={self.link.view.armed} "
+                f"mode={mode_name(self.profile, self.link.view.custom_mode)}")
+
+    def vehicle_text(self) -> str:
+        """The vehicle as its autopilot reports it: armed, mode, system status, landed state."""
+        view = self.link.view
+        st = M.enums["MAV_STATE"].get(view.system_status)
+        ls = M.enums["MAV_LANDED_STATE"].get(view.landed_state)
+        failsafe = view.system_status in (M.MAV_STATE_CRITICAL, M.MAV_STATE_EMERGENCY,
+                                          M.MAV_STATE_FLIGHT_TERMINATION)
+        return (f"{'armed' if view.armed else 'disarmed'}, mode {mode_name(self.profile, view.custom_mode)}, "
+                f"system status {st.name.removeprefix('MAV_STATE_') if st else view.system_status}"
+                f"{' (failsafe)' if failsafe else ''}, landed state "
+                f"{ls.name.removeprefix('MAV_LANDED_STATE_') if ls else view.landed_state}")
 
     # ---------------------------------------------------------------- events / telemetry
     def event(self, kind: str, text: str) -> None:
@@ -273,17 +308,69 @@ class Companion:
         self.event("release", f"release-load {amount_kg:.3f} kg ({why})" if amount_kg else
                    f"release-load (configured amount) ({why})")
 
+    def _busy_key(self) -> tuple:
+        view = self.link.view
+        return view.armed, view.custom_mode, view.system_status, view.landed_state
+
+    def _enter_busy(self, why: str) -> None:
+        """The vehicle is armed in a flight this process is not flying. It has no state of that
+        flight (estimate, mission clock, location), so it takes no control, offboard or other,
+        not even of a vehicle in failsafe hold: it reports, and obeys only land and abort."""
+        self.phase = BUSY
+        self._last_sp = None  # nothing of an earlier flight is ever sent again
+        self.landing_cmd_sent = False
+        self.abort_land_at = None
+        self._landing_since_us = None
+        self._busy_landing = False
+        self._busy_seen = self._busy_key()
+        dropped = ""
+        if self.autostart:
+            self.autostart = False
+            dropped = "; --start dropped: a mission starts only on a start command"
+        self.event("phase", f"vehicle-busy ({why}): the vehicle is {self.vehicle_text()}; not resuming or "
+                            f"sending any mission, not taking control; land and abort accepted{dropped}")
+
+    def _busy_tick(self) -> None:
+        if not self.link.view.armed:
+            self.phase = "idle"
+            self.event("phase", f"idle: the vehicle found busy is disarmed ({self.vehicle_text()})")
+            return
+        key = self._busy_key()
+        if key != self._busy_seen:
+            self._busy_seen = key
+            self.event("vehicle", f"vehicle-busy: the vehicle is {self.vehicle_text()}")
+
+    def _busy_abort(self) -> str:
+        """abort for a vehicle found busy: disarm on the ground; nothing while it lands; else
+        hold, then land."""
+        view = self.link.view
+        if view.landed_state == M.MAV_LANDED_STATE_ON_GROUND:
+            self.link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+            self.event("phase", "abort: the vehicle found busy is on the ground: disarming")
+            return "abort accepted: disarming (the vehicle is on the ground)"
+        if view.custom_mode == land_custom_mode(self.profile):
+            return "abort accepted: the vehicle is already landing; nothing changed"
+        status = self.status  # the status of this process's last flight, not of this one
+        self._busy_landing = True
+        self._abort("abort command for the vehicle found busy")
+        self.status = status
+        return "abort accepted: hold, then land"
+
     def request_stop(self, *_: Any) -> None:
         self._stop = True
 
     # ---------------------------------------------------------------- the loop
+    def step(self, timeout: float = 0.01) -> None:
+        """One pass of the loop: receive (waiting up to ``timeout`` s), serve requests, tick."""
+        self.link.poll(timeout)
+        self._serve_requests()
+        self._tick()
+
     def run(self) -> dict | None:
         old = {s: signal.signal(s, self.request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
         try:
             while not self._stop:
-                self.link.poll(0.01)
-                self._serve_requests()
-                self._tick()
+                self.step(0.01)
                 if self.phase == "done":
                     break
             if self._stop and self.phase in ("starting", "flying"):
@@ -319,12 +406,26 @@ class Companion:
             return
         if self._link_lost:
             self._link_lost = False
-            self.phase = "idle" if not view.armed else "landing"
             self.event("link", f"autopilot heartbeat back: vehicle {'armed' if view.armed else 'disarmed'}, "
-                               f"mode {view.custom_mode:#x}; not resuming the mission")
+                               f"mode {mode_name(self.profile, view.custom_mode)}; not resuming the mission")
+            if not view.armed:
+                self.phase = "idle"
+            elif self.landing_cmd_sent or self.abort_land_at is not None:
+                self.phase = "landing"  # its own land (or hold, then land) is under way
+            else:
+                if self.status == "flying":
+                    self.status = "link-lost"
+                self._enter_busy("back after the lost link")
+        if self.phase == "idle" and view.armed:
+            self._enter_busy("armed while idle")
+        if self.phase == BUSY:
+            self._busy_tick()
+        if self.phase == "idle":
+            self._check_link_setup(now)
         if self.max_thrust_n is None and self.profile.thrust_param in view.params and self.setup is not None:
             self._thrust_scale()
-        self._required_params()
+        if self.phase != BUSY:  # never change the parameters of a vehicle in someone else's flight
+            self._required_params()
         if (self.autostart and self.phase == "idle" and self.mission is not None and view.sensors_ok
                 and self.max_thrust_n is not None and self.params_verified()):
             self.autostart = False
@@ -359,10 +460,33 @@ class Companion:
             self.link.set_interval(M.MAVLINK_MSG_ID_ODOMETRY, load_rate)
             self.link.trigger_on_position = load_rate < 0.99 * rate
         self.link.set_interval(M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT, 50.0)
+        self._streams_wanted = [(mid, rate) for mid in (M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
+                                                        M.MAVLINK_MSG_ID_LOCAL_POSITION_NED)]
+        if self.link.load_source == "odometry":
+            self._streams_wanted.append((M.MAVLINK_MSG_ID_ODOMETRY, load_rate))
+        self._setup_checked = time.monotonic()
         self.link.request_param(self.profile.thrust_param)
         for name, _, _ in self.profile.required_params:
             self.link.request_param(name)
         self.event("link", f"autopilot connected on {self.link.url}")
+        if self.link.view.armed:
+            self._enter_busy("found armed at start-up")
+
+    def _check_link_setup(self, now: float) -> None:
+        """A lossy link may lose a SET_MESSAGE_INTERVAL (an ack does not say which stream it
+        answers) or a PARAM_VALUE: once a second while idle, ask again for a stream whose stamps
+        step slower than asked (only seen while the vehicle's clock runs) and for a parameter not
+        read yet (docs/faults.md)."""
+        if now - getattr(self, "_setup_checked", now) < 1.0:
+            return
+        self._setup_checked = now
+        for mid, rate in getattr(self, "_streams_wanted", ()):
+            step = self.link.stream_step_us.get(mid)
+            if step is not None and step > 1.5e6 / rate:
+                self.link.set_interval(mid, rate)
+        for name in (self.profile.thrust_param, *(n for n, _, _ in self.profile.required_params)):
+            if name not in self.link.view.params:
+                self.link.request_param(name)
 
     def _required_params(self) -> None:
         """Set and verify the profile's required parameter bits (ArduPilot: GUID_OPTIONS bit 3)."""
@@ -424,7 +548,7 @@ class Companion:
         length = model.cable_length_m
         p_l = v.axpy(-length, q, view.p_q)
         v_l = v.axpy(-length, v.cross(w, q), view.v_q)
-        return Measurement(p_l, v_l, q, w, view.quat)
+        return Measurement(p_l, v_l, q, w, view.quat, view.p_q, view.v_q)
 
     @staticmethod
     def _cable(p_l, v_l, p_q, v_q, quat) -> Measurement | None:
@@ -434,7 +558,7 @@ class Companion:
             return None
         q = v.scale(1.0 / n, d)
         qdot = v.proj_perp(q, v.scale(1.0 / n, v.sub(v_q, v_l)))
-        return Measurement(p_l, v_l, q, v.cross(q, qdot), quat)
+        return Measurement(p_l, v_l, q, v.cross(q, qdot), quat, p_q, v_q)
 
     def _commands_pending(self) -> bool:
         now = time.monotonic()
@@ -462,7 +586,8 @@ class Companion:
         if self.cst is None:
             self.t0_us = t_us
             self.cst = companion_init(meas, su.m_hat0, su.cc)
-            self.event("phase", "flying: offboard engaged, mission clock started")
+            self._open_journal()
+            self.event("phase", f"flying: offboard engaged, mission clock started (vehicle t = {t_us / 1e6:.6f} s)")
         else:
             self.ctrl_periods += 1
             if dt > 1.5 * dt_c:
@@ -539,7 +664,15 @@ class Companion:
         if loc != self.location:
             self.event("location", f"location {self.location} -> {loc}")
             self.location = loc
-        if m.phases == "full" and loc == 8:
+        if su.cc.ground.enabled and loc == OFF_LOCATION:
+            # the ground operations landed the quad beside its load: motors off by a disarm
+            self.status = "completed"
+            self.link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+            self.landing_cmd_sent = True
+            self.phase = "landing"
+            self._landing_since_us = self._stamp_us()
+            self.event("phase", "quad landed beside the load (location 14): disarming")
+        elif m.phases == "full" and loc == 8 and not su.cc.ground.enabled:
             if self.in8_since_us is None:
                 self.in8_since_us = t_us
             if (t_us - self.in8_since_us) / 1e6 > m.sim.hold_after_touchdown_s:
@@ -576,8 +709,15 @@ class Companion:
         row[C.C_TEN] = view.tension_n
         row[C.C_EP] = v.norm(v.sub(meas.p_l, dg.ref.p))
         self.rows.append(row)
+        if self._journal is not None:
+            self._journal.row(len(self.rows) - 1, row)
 
     def _complete(self) -> None:
+        if self._busy_landing:  # a vehicle found busy has landed: no flight of this process to sum up
+            self._busy_landing = False
+            self.phase = "idle"
+            self.event("phase", f"idle: the vehicle found busy has landed ({self.vehicle_text()})")
+            return
         self.result = self._summary()
         self._write_outputs()
         self.phase = "done" if self.exit_when_done else "idle"
@@ -610,6 +750,20 @@ class Companion:
         if not getattr(self, "_written", False):
             self._write_outputs()
 
+    def _open_journal(self) -> None:
+        """``out_dir/log.csv`` written as the flight goes (companion/journal.py): a killed
+        companion leaves its log up to the last flush (0.5 s)."""
+        if self._journal is not None:
+            self._journal.close()
+            self._journal = None
+        if self.out_dir is None:
+            return
+        from companion.journal import CsvJournal
+
+        every = max(1, int(round(1.0 / (self.setup.dt_s * self.setup.ratio) / self.mission.sim.log_rate_hz)))
+        self._journal = CsvJournal(self.out_dir / "log.csv", K.COLUMNS, every,
+                                   on_error=lambda text: self.event("error", text))
+
     def _write_outputs(self) -> None:
         """``out_dir/log.csv``, ``summary.json``, ``plots.png`` of the latest flight."""
         self._written = True
@@ -619,6 +773,9 @@ class Companion:
 
         out = self.out_dir
         out.mkdir(parents=True, exist_ok=True)
+        if self._journal is not None:
+            self._journal.close()
+            self._journal = None
         from longline.sim import write_log_csv
         from longline.plots import figure5
 
@@ -635,7 +792,8 @@ class Companion:
         row = self.rows[-1] if self.rows and self.phase == "flying" else None
         view = self.link.view
         state = {"phase": self.phase, "armed": view.armed, "custom_mode": view.custom_mode,
-                 "location": self.location, "mission": self.mission.name if self.mission else None}
+                 "mode": mode_name(self.profile, view.custom_mode), "location": self.location,
+                 "mission": self.mission.name if self.mission else None}
         c = {n: i for i, n in enumerate(K.COLUMNS)}
         for key in STATE_FIELDS:
             x = row[c[key]] if row is not None else math.nan

@@ -50,4 +50,26 @@ PROFILES: dict[str, Profile] = {
                          (("GUID_OPTIONS", 8, 8),)),
 }
 
-__all__ = ["PROFILES", "Profile", "M"]
+#: PX4 custom modes (main << 16 | sub << 24) by name, as the heartbeat shows them
+PX4_MODE_NAMES = {px4_mode(1): "MANUAL", px4_mode(2): "ALTCTL", px4_mode(3): "POSCTL",
+                  px4_mode(4, 1): "AUTO.READY", px4_mode(4, 2): "AUTO.TAKEOFF", px4_mode(4, 3): "AUTO.LOITER",
+                  px4_mode(4, 4): "AUTO.MISSION", px4_mode(4, 5): "AUTO.RTL", px4_mode(4, 6): "AUTO.LAND",
+                  px4_mode(4, 7): "AUTO.RTGS", px4_mode(4, 9): "AUTO.PRECLAND", px4_mode(5): "ACRO",
+                  px4_mode(6): "OFFBOARD", px4_mode(7): "STABILIZED"}
+#: ArduCopter flight modes (custom_mode is the mode number)
+COPTER_MODE_NAMES = {0: "STABILIZE", 1: "ACRO", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 5: "LOITER", 6: "RTL",
+                     7: "CIRCLE", 9: "LAND", 16: "POSHOLD", 17: "BRAKE", 20: "GUIDED_NOGPS", 21: "SMART_RTL"}
+
+
+def mode_name(profile: Profile, custom_mode: int) -> str:
+    """The heartbeat's ``custom_mode`` by name (``0x...`` when unknown)."""
+    names = COPTER_MODE_NAMES if profile.name == "ardupilot" else PX4_MODE_NAMES
+    return names.get(custom_mode, f"{custom_mode:#x}")
+
+
+def land_custom_mode(profile: Profile) -> int:
+    """What the heartbeat shows while the autopilot lands (AUTO.LAND; ArduPilot LAND)."""
+    return px4_mode(4, 6) if profile.land_mode is None else profile.land_mode[0]
+
+
+__all__ = ["PROFILES", "Profile", "M", "mode_name", "land_custom_mode"]
