@@ -144,8 +144,10 @@ def test_sim_example(example_runs, stem):
     assert header == list(COLUMNS)
     assert len(rows) > 100
     assert all(len(r) == len(COLUMNS) for r in rows)
-    assert all(math.isfinite(x) for r in rows for x in r)
     c = {n: i for i, n in enumerate(COLUMNS)}
+    realistic = m.plant.model == "realistic"
+    n_finite = len(COLUMNS) if realistic else c["rotor1_n"]  # the paper plant logs no rotors
+    assert all(math.isfinite(x) for r in rows for x in r[:n_finite])
     t = [r[c["t_s"]] for r in rows]
     assert t[0] == 0.0 and all(b > a for a, b in zip(t, t[1:]))
     # rows at sim.log_rate_hz (plus the last step)
@@ -164,7 +166,7 @@ def test_sim_example(example_runs, stem):
     assert all(x is not None and x < 10.0 for x in s["mass_settle_s"]), s["mass_settle_s"]
     assert last[c["mass_est_kg"]] == pytest.approx(last[c["mass_true_kg"]], rel=0.02)
     if m.phases == "full":
-        assert s["final_location"] == 8
+        assert s["final_location"] == (14 if realistic else 8)  # realistic: the quad landed, motors off
         assert s["landing_error_m"] is not None and s["landing_error_m"] < 0.05
         assert math.hypot(last[c["load_x_m"]] - m.landing.x_m,
                           last[c["load_y_m"]] - m.landing.y_m) == pytest.approx(

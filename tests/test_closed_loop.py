@@ -6,8 +6,14 @@ import numpy as np
 import pytest
 
 from longline import sim
+from longline import kernel as K
 from longline.kernel import COLUMNS
-from longline.sweep import SWEEPS, missions
+from longline.sweep import SWEEPS, base_mission, plan
+
+
+def missions(sd):
+    """The sweep's missions (the paper sweeps have no invalid points)."""
+    return [p.mission for p in plan(sd, base_mission(sd))]
 from mission.examples import EXAMPLES
 from mission.schema import load_mission
 
@@ -111,7 +117,7 @@ def test_projection_keeps_the_estimate_inside_its_bounds():
     m = Mission.model_validate(data)
     r = sim.run(m)
     m_hat = r.log[:, C["mass_est_kg"]]
-    assert np.all(np.isfinite(r.log))
+    assert np.all(np.isfinite(r.log[:, :K.C_ROT]))  # (the paper plant logs no rotors: NaN)
     assert m_hat.min() >= 0.0 and m_hat.max() <= 0.05
     assert m_hat.max() == 0.05  # it did hit the bound
 
@@ -119,4 +125,4 @@ def test_projection_keeps_the_estimate_inside_its_bounds():
 def test_runs_are_deterministic():
     m = load_mission(EXAMPLES / "paper-mass.yaml")
     a, b = sim.run(m), sim.run(m)
-    assert np.array_equal(a.log, b.log)
+    assert np.array_equal(a.log, b.log, equal_nan=True)
