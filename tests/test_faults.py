@@ -275,14 +275,15 @@ def test_a_retransmitted_release_is_acknowledged_not_repeated(tmp_path):
 
 # ------------------------------------------------------------------------------ 4. the lossy flight
 
-def test_firefighting_through_10pc_loss_and_20ms_jitter_ends_landed_with_its_load(request, tmp_path):
+@pytest.mark.parametrize("stem", ["firefighting", "firefighting-robust"])
+def test_firefighting_through_10pc_loss_and_20ms_jitter_ends_landed_with_its_load(request, tmp_path, stem):
     """The issue's figure: 10 % loss and 20 ms ± 10 ms on both directions, real time (docs/faults.md
-    says why not lockstep). Asserted: the flight ends by itself — completed, or aborted by the
-    companion's safety rule — landed and disarmed, with the load attached and released exactly once;
-    log and summary written. Printed: the outcome, landing error, mass settling, proxy counters.
-    Measured (docs/faults.md): this delay is beyond what the paper's law tolerates, so the
-    companion aborts it a few seconds after take-off."""
-    mission = EXAMPLES / "firefighting.yaml"
+    says why not lockstep). Asserted: the flight ends by itself, landed and disarmed, with the load
+    attached and released at most once; log and summary written. With the paper's tuning this
+    delay is beyond what the law tolerates and the companion's safety rule aborts it after
+    take-off; the delay-tolerant tuning (firefighting-robust.yaml) must complete it.
+    Printed: the outcome, landing error, mass settling, proxy counters."""
+    mission = EXAMPLES / f"{stem}.yaml"
     rig = Rig(tmp_path, vehicle_name(request))
     out = tmp_path / "out"
     px = None
@@ -314,10 +315,10 @@ def test_firefighting_through_10pc_loss_and_20ms_jitter_ends_landed_with_its_loa
            "realtime_overruns": st["realtime_overruns"], "load_average": os.getloadavg(),
            **{f"proxy_{d}": {k: pst[d][k] for k in ("received", "lost", "sent", "loss_fraction", "delay_ms_p50",
                                                      "delay_ms_p99")} for d in ("uplink", "downlink")}}
-    REPORT["lossy_flight"] = fig
-    print("\nfirefighting, 10 % loss + 20 ms ± 10 ms both ways:", json.dumps(fig))
+    REPORT[f"lossy_flight_{stem}"] = fig
+    print(f"\n{stem}, 10 % loss + 20 ms ± 10 ms both ways:", json.dumps(fig))
     assert rc in (0, 1), rig.diag()
-    assert s["status"] in ("completed", "diverged"), s["status"]
+    assert s["status"] in (("completed",) if stem == "firefighting-robust" else ("completed", "diverged")), s["status"]
     assert st["final"]["armed"] is False and st["final"]["pinned"] is True, st["final"]
     assert st["final"]["released_kg"] in (0.0, pytest.approx(0.04, abs=1e-6)), "released at most once"
     assert st["final"]["load_mass_kg"] == pytest.approx(0.095 - st["final"]["released_kg"], abs=1e-6)
