@@ -149,7 +149,7 @@ def _ground_step(st, meas, dt, cc):
     m_hat = st.m_hat
     auto = AutomatonState(loc, st.auto.s, st.auto.ds, st.auto.dds, st.auto.h, st.auto.dh)
     blend = st.blend
-    if loc == am.LO:  # lift-off: the paper's LO from the load's measured state, m̂ from the ramp
+    if loc == am.LO:  # lift-off: the paper's LO from the load's measured state, m̂ from the lifting force
         s_m, h_m = _along_track(meas.p_l, cc.traj)
         auto = AutomatonState(am.LO, s_m, 0.0, 0.0, h_m, cc.traj.climb_rate_m_s)
         m_hat = min(max((f_vec[2] - lc.m_q * lc.g) / lc.g, lc.m_min), lc.m_max)

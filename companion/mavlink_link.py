@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -107,11 +108,13 @@ def install_signing(conn: Any, secret: bytes, link_id: int = COMPANION_LINK_ID,
     sg.pymavlink_sign_outgoing(mav, secret, link_id, sg.timestamp_from_unix(time.time()))
     verifier = sg.Verifier(secret, params)
     decode, send = mav.decode, mav.send
+    # the parser catches its own dialect's MAVError (a process may have switched the global one)
+    mav_error = sys.modules[type(mav).__module__].MAVError
 
     def verified_decode(msgbuf: bytearray) -> Any:
         why = verifier.check(msgbuf, sg.timestamp_from_unix(time.time()))
         if why != "ok":
-            raise M.MAVError(f"signing: {why}")
+            raise mav_error(f"signing: {why}")
         key, mav.signing.secret_key = mav.signing.secret_key, None
         try:
             msg = decode(msgbuf)
@@ -125,6 +128,9 @@ def install_signing(conn: Any, secret: bytes, link_id: int = COMPANION_LINK_ID,
         send(msg, force_mavlink1=force_mavlink1)
 
     mav.decode, mav.send = verified_decode, stamped_send
+    # mavutil replaces conn.mav (and with it this verifying decode) when a first MAVLink 2 byte
+    # arrives on a MAVLink 1 connection: never let a frame of anyone's choosing do that
+    conn.first_byte = False
     return verifier
 
 

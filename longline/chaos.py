@@ -108,7 +108,7 @@ def read_tlog(path: Path) -> dict[str, Any]:
     if not path.exists():
         return res
     res["bytes"] = path.stat().st_size
-    mlog = mavutil.mavlink_connection(str(path), dialect="common")
+    mlog = mavutil.mavlink_connection(str(path))  # no dialect=: it would switch the process-wide one
     try:
         while True:
             m = mlog.recv_match(blocking=False)

@@ -335,7 +335,7 @@ def test_firefighting_through_10pc_loss_and_20ms_jitter_ends_landed_with_its_loa
 
 def _tlog_check(path: Path) -> tuple[int, int, int | None]:
     """(messages, bad frames, the companion's last setpoint stamp [ms]) parsing the tlog to its end."""
-    mlog = mavutil.mavlink_connection(str(path), dialect="common")
+    mlog = mavutil.mavlink_connection(str(path))  # no dialect=: it would switch the process-wide one
     n = bad = 0
     last_sp = None
     while True:
