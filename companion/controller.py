@@ -19,8 +19,7 @@ from companion.ground_ops import GroundConst, GroundState
 from companion.load_control import LoadConst, control_force, desired_cable, desired_mu, mass_rate, mass_update
 from companion.setpoint import desired_rotation, thrust
 from longline import vec as v
-from longline.filters import (Deriv3, RotRate, deriv3_init, deriv3_step, lowpass_alpha, rotrate_init,
-                              rotrate_step)
+from longline.filters import Deriv3, RotRate, deriv3_init, deriv3_step, rotrate_init, rotrate_step
 from longline.jit import njit
 from longline.vec import Quat, Vec3
 
@@ -37,7 +36,6 @@ class CompanionConst(NamedTuple):
     blend_max_jerk_m_s3: float
     thrust_max_n: float  # inf: unlimited
     accel_from_reference: bool  # a of eqs (17), (26) from the reference instead of measured
-    velocity_tau_s: float  # low-pass of the measured load velocity and cable rate (0: none)
 
 
 class Measurement(NamedTuple):
@@ -62,8 +60,6 @@ class CompanionState(NamedTuple):
     gnd: GroundState  # quad-referenced locations 9-14
     blend: BlendState  # blended load reference
     t_loc: float  # time in the current location [s]
-    v_l_f: Vec3  # low-passed load velocity
-    w_c_f: Vec3  # low-passed cable angular velocity
 
 
 class Setpoint(NamedTuple):
@@ -121,7 +117,7 @@ def companion_init(meas, m_hat0, cc):
         quat_d = v.mat_to_quat(desired_rotation(force.u, cc.traj.t))
     return CompanionState(auto, m_hat0, deriv3_init(meas.v_l), deriv3_init(q_d), deriv3_init(zero),
                           rotrate_init(quat_d), go.ground_init(meas.p_q, meas.p_l),
-                          blend_init(ref.p, ref.v, ref.a), 0.0, meas.v_l, meas.w_c)
+                          blend_init(ref.p, ref.v, ref.a), 0.0)
 
 
 @njit
@@ -166,7 +162,7 @@ def _ground_step(st, meas, dt, cc):
     accel = deriv3_step(st.accel, meas.v_l, dt, cc.accel_tau_s)
     qd = deriv3_step(st.qd, meas.q, dt, cc.cable_ff_tau_s)
     wcd = deriv3_step(st.wcd, zero, dt, cc.cable_ff_tau_s)
-    new = CompanionState(auto, m_hat, accel, qd, wcd, rd, gnd, blend, t_loc, meas.v_l, meas.w_c)
+    new = CompanionState(auto, m_hat, accel, qd, wcd, rd, gnd, blend, t_loc)
     ref = Reference(meas.p_l, zero, zero, loc)
     return new, Setpoint(quat_d, rd.w, f), Diagnostics(ref, meas.q, f_vec, zero, zero, st.m_hat, True)
 
@@ -186,12 +182,6 @@ def companion_step(st, meas, dt, cc):
     """
     if cc.ground.enabled and _ground_loc(st.auto.loc):
         return _ground_step(st, meas, dt, cc)
-    v_l_f, w_c_f = meas.v_l, meas.w_c
-    if cc.velocity_tau_s > 0.0:  # measurement noise would be differentiated twice (eqs 22, 26)
-        k = lowpass_alpha(dt, cc.velocity_tau_s)
-        v_l_f = v.axpy(k, v.sub(meas.v_l, st.v_l_f), st.v_l_f)
-        w_c_f = v.proj_perp(meas.q, v.axpy(k, v.sub(meas.w_c, st.w_c_f), st.w_c_f))
-        meas = Measurement(meas.p_l, v_l_f, meas.q, w_c_f, meas.quat, meas.p_q, meas.v_q)
     s_m, h_m = _along_track(meas.p_l, cc.traj)
     auto = am.step(st.auto, dt, s_m, h_m, cc.traj)
     t_loc = st.t_loc + dt if auto.loc == st.auto.loc else 0.0
@@ -203,14 +193,13 @@ def companion_step(st, meas, dt, cc):
         t_loc = 0.0
     accel = deriv3_step(st.accel, meas.v_l, dt, cc.accel_tau_s)
     a = (accel.d[0], accel.d[1], accel.d[2] + cc.load.g)  # measured p̈_l + g e3
-    raw = am.reference(auto, cc.traj)
     blend = st.blend
     if cc.blend_on:  # the jerk from the errors at the step's start (both at t_k), held to t_k+1
         prev = am.reference(st.auto, cc.traj)
         blend = blend_step(st.blend, prev.p, prev.v, prev.a, dt, cc.blend_omega_rad_s, cc.blend_max_jerk_m_s3)
         ref = Reference(blend.p, blend.v, blend.a, auto.loc)
     else:
-        ref = raw
+        ref = am.reference(auto, cc.traj)
     e_p, e_v, mu_d, q_d = _law(meas, ref, st.m_hat, cc)
     if cc.accel_from_reference:  # p̈_ld + g e3 in place of the measured acceleration
         a = (ref.a[0], ref.a[1], ref.a[2] + cc.load.g)
@@ -231,5 +220,5 @@ def companion_step(st, meas, dt, cc):
     if (sat > 0 and rate > 0.0) or (sat < 0 and rate < 0.0):
         frozen = True
     m_new = st.m_hat if frozen else mass_update(st.m_hat, rate, dt, cc.load)
-    new = CompanionState(auto, m_new, accel, qd, wcd, rd, gnd, blend, t_loc, v_l_f, w_c_f)
+    new = CompanionState(auto, m_new, accel, qd, wcd, rd, gnd, blend, t_loc)
     return new, Setpoint(quat_d, rd.w, f), Diagnostics(ref, q_d, force.u, e_p, e_v, st.m_hat, frozen)

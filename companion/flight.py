@@ -36,6 +36,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from companion import ground_ops
 from companion.controller import Measurement, companion_init, companion_step
 from companion.mavlink_link import M, MavlinkLink
 from companion.profiles import PROFILES, Profile, land_custom_mode, mode_name
@@ -55,7 +56,6 @@ STATE_FIELDS = ("t_s", "load_x_m", "load_y_m", "load_z_m", "load_vx_m_s", "load_
                 "qd_x", "qd_y", "qd_z", "mass_est_kg", "mass_true_kg", "thrust_n", "psi_q", "psi_r",
                 "load_pos_err_m")
 ACK_HOLD_S = 0.2
-OFF_LOCATION = 14  # companion.ground_ops.OFF: motors off
 ABORT_HOLD_S = 2.0
 BUSY = "vehicle-busy"  # the phase of an armed vehicle this process is not flying
 
@@ -664,7 +664,7 @@ class Companion:
         if loc != self.location:
             self.event("location", f"location {self.location} -> {loc}")
             self.location = loc
-        if su.cc.ground.enabled and loc == OFF_LOCATION:
+        if su.cc.ground.enabled and loc == ground_ops.OFF:
             # the ground operations landed the quad beside its load: motors off by a disarm
             self.status = "completed"
             self.link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0)

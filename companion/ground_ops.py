@@ -69,7 +69,6 @@ class GroundConst(NamedTuple):
 
 
 class GroundState(NamedTuple):
-    t_in: float  # time in the current location [s]
     p_ref: Vec3  # quad position reference [m]
     v_ref: Vec3  # its velocity [m/s]
     goal: Vec3  # 9, 10: where the load rests; 12, 13: the point the straight line ends at
@@ -85,7 +84,7 @@ def ground_init(p_q, p_l):
     does not move in 9 and 10, so one report fixes it: a noisy report per step would make the
     quad's reference chatter)."""
     z = (0.0, 0.0, 0.0)
-    return GroundState(0.0, p_q, z, p_l, 0, 0.0, 0.0, z)
+    return GroundState(p_q, z, p_l, 0, 0.0, 0.0, z)
 
 
 @njit
@@ -147,7 +146,6 @@ def ground_step(st, loc, p_l, p_q, v_q, ground_z, heading, m_q, l, g, dt, gc):
     Returns ``(new_state, new_loc, force)``; ``new_loc == 1`` means lift-off (the caller starts
     the paper's LO), and ``force`` is the quad loop's force for this step.
     """
-    t_in = st.t_in + dt
     p_ref, v_ref, goal, leg, f_ramp, calm = st.p_ref, st.v_ref, st.goal, st.leg, st.f_ramp, st.calm_s
     i_acc = st.i_acc
     if loc != LT and loc != OFF:  # the ramp lifts the load in 10: the integral is held there
@@ -161,7 +159,6 @@ def ground_step(st, loc, p_l, p_q, v_q, ground_z, heading, m_q, l, g, dt, gc):
         p_ref, v_ref = (x, y, z), (vx, vy, vz)
         if taut(p_l, p_q, l, gc):
             new = LT
-            t_in = 0.0
             f_ramp = 0.0
             v_ref = (0.0, 0.0, 0.0)
     elif loc == LT:
@@ -172,28 +169,24 @@ def ground_step(st, loc, p_l, p_q, v_q, ground_z, heading, m_q, l, g, dt, gc):
         if p_l[2] - goal[2] >= gc.liftoff_detect_m:
             new = 1
     elif loc == SL:  # the load rests on the ground: no feed-forward of its weight (it would
-        if leg == 0:   # hold the cable taut with the quad pulling on a resting load)
-            p_ref, v_ref, done = _line(p_ref, goal, gc.move_speed_m_s, dt)
-            if done:
-                leg = 1
-                goal = (p_l[0] - gc.setdown_offset_m * heading[0], p_l[1] - gc.setdown_offset_m * heading[1],
-                        ground_z - 0.1)
-        else:
-            p_ref, v_ref, done = _line(p_ref, goal, gc.move_speed_m_s, dt)
+        # hold the cable taut with the quad pulling on a resting load)
+        p_ref, v_ref, done = _line(p_ref, goal, gc.move_speed_m_s, dt)
+        if leg == 0 and done:  # dropped: now the line to behind the load
+            leg = 1
+            goal = (p_l[0] - gc.setdown_offset_m * heading[0], p_l[1] - gc.setdown_offset_m * heading[1],
+                    ground_z - 0.1)
         if leg == 1 and p_q[2] - ground_z <= 0.3:
             new = QL
-            t_in = 0.0
             calm = 0.0
     elif loc == QL:
         p_ref, v_ref, done = _line(p_ref, goal, gc.move_speed_m_s, dt)
         calm = calm + dt if abs(v_q[2]) < gc.touchdown_speed_m_s else 0.0
         if calm >= gc.touchdown_time_s:
             new = OFF
-            t_in = 0.0
     f = quad_force(p_q, v_q, p_ref, v_ref, f_ff, i_acc, m_q, g, gc)
     if new == OFF or loc == OFF:
         f = (0.0, 0.0, 0.0)
-    return GroundState(t_in, p_ref, v_ref, goal, leg, f_ramp, calm, i_acc), new, f
+    return GroundState(p_ref, v_ref, goal, leg, f_ramp, calm, i_acc), new, f
 
 
 @njit
@@ -201,4 +194,4 @@ def enter_setdown(st, p_q, gc):
     """State on entering 12 SL from 8: drop straight down first; the integral term learnt in 9
     (the quad's weight the model does not know) is kept."""
     goal = (p_q[0], p_q[1], p_q[2] - gc.slack_drop_m)
-    return GroundState(0.0, p_q, (0.0, 0.0, 0.0), goal, 0, 0.0, 0.0, st.i_acc)
+    return GroundState(p_q, (0.0, 0.0, 0.0), goal, 0, 0.0, 0.0, st.i_acc)

@@ -66,10 +66,6 @@ class FilterParams(Params):
                          "or the reference's p̈_ld + g e3 (a real vehicle: the measured one closes a "
                          "fast loop through the actuators; docs/control.md); auto: reference on the "
                          "realistic plant")
-    load_velocity_tau_s: float = param(0.0, "s", ge=0.0, le=1.0,
-                                       doc="low-pass of the measured load velocity and cable rate before "
-                                           "the law (0: none, the paper); a noisy tracker needs it "
-                                           "because q_d is differentiated twice (eqs 22, 26)")
     cable_ff_tau_s: float = param(0.10, "s", ge=0.0, le=1.0,
                                   doc="dq_d/dt (eq 22) and d(omega_cd)/dt (eq 26)")
     attitude_ff_tau_s: float = param(0.02, "s", ge=0.0, le=1.0,

@@ -22,7 +22,7 @@ from longline.jit import njit
 from longline.rng import rng_init
 from sitl_plant.attitude import attitude_control
 from sitl_plant.dynamics import quad_position, quad_velocity, rk4_step, tension
-from sitl_plant.realistic import (SensorReading, measurement_of, real_reading, real_step, real_tension,
+from sitl_plant.realistic import (SensorReading, measurement_of, real_reading, real_step,
                                   sense, wind_at)
 
 COLUMNS = (
@@ -137,22 +137,31 @@ def simulate(s0, m_l0, m_hat0, pc, ac, cc, dt_s, ratio, n_max, hold_steps, trans
         row[C_FRZ] = 1.0 if dg.frozen else 0.0
         # end of mission?
         along = v.dot(v.sub(s.p_l, cc.traj.start), cc.traj.t)
-        if not (math.isfinite(row[C_EP]) and math.isfinite(f) and math.isfinite(att.tau[0])
-                and math.isfinite(att.tau[1]) and math.isfinite(att.tau[2])):
-            status = DIVERGED
-            k += 1
-            break
-        if dg.ref.loc == 8:
-            in8 += 1
-        if (not cc.traj.transit_only and in8 > hold_steps) or (
-                cc.traj.transit_only and along >= transit_end_m):
-            status = COMPLETED
+        status, in8 = _end_check(row, f, att.tau, dg.ref.loc, 8, in8, hold_steps, cc.traj.transit_only,
+                                 along, transit_end_m)
+        if status != TIMEOUT:
             k += 1
             break
         m_l = _fire_events(fired, ev_kind, ev_value, ev_delta, ev_step, k, k * dt_s, along, m_l)
         s = rk4_step(s, f, att.tau, m_l, dt_s, pc)
         k += 1
     return k, status
+
+
+@njit
+def _end_check(row, f, tau, loc, end_loc, n_end, hold_steps, transit_only, along, transit_end_m):
+    """After logging a step: ``(DIVERGED | COMPLETED | TIMEOUT (= go on), steps spent in end_loc)``.
+
+    Diverged: a non-finite error, thrust or moment. Completed: a full mission ``hold_steps``
+    after reaching ``end_loc``, a transit-only one at ``transit_end_m`` along the track."""
+    if not (math.isfinite(row[C_EP]) and math.isfinite(f) and math.isfinite(tau[0])
+            and math.isfinite(tau[1]) and math.isfinite(tau[2])):
+        return DIVERGED, n_end
+    if loc == end_loc:
+        n_end += 1
+    if (not transit_only and n_end > hold_steps) or (transit_only and along >= transit_end_m):
+        return COMPLETED, n_end
+    return TIMEOUT, n_end
 
 
 @njit
@@ -213,7 +222,8 @@ def simulate_real(s0, m_l0, m_hat0, rc, sc, sensor_seed, n_lat, ac, cc, dt_s, ra
     dt_c = dt_s * ratio
     rng = rng_init(sensor_seed)
     delay = np.empty((n_lat + 1, NREAD))
-    rng, rd = sense(rng, real_reading(s, m_l, rc), sc)
+    exact = real_reading(s, m_l, rc)
+    rng, rd = sense(rng, exact, sc)
     for i in range(n_lat + 1):
         _pack(delay, i, rd)
     meas = _companion_view(rd)
@@ -227,7 +237,8 @@ def simulate_real(s0, m_l0, m_hat0, rc, sc, sensor_seed, n_lat, ac, cc, dt_s, ra
     k = 0
     while k < n_max:
         if k > 0:
-            rng, rd = sense(rng, real_reading(s, m_l, rc), sc)
+            exact = real_reading(s, m_l, rc)
+            rng, rd = sense(rng, exact, sc)
             _pack(delay, k % (n_lat + 1), rd)
         if k > 0 and k % ratio == 0:
             old = _unpack(delay, (k - n_lat) % (n_lat + 1)) if k >= n_lat else _unpack(delay, 0)
@@ -243,8 +254,8 @@ def simulate_real(s0, m_l0, m_hat0, rc, sc, sensor_seed, n_lat, ac, cc, dt_s, ra
             f = 0.0
             tau = (0.0, 0.0, 0.0)
         row = log[k]
-        _log_common(row, k * dt_s, dg, sp, s.p_l, s.v_l, s.p_q, s.v_q, _cable_dir(s), s.quat, s.w_q,
-                    r_true, r_d, att, f, m_l, real_tension(s, m_l, rc))
+        _log_common(row, k * dt_s, dg, sp, s.p_l, s.v_l, s.p_q, s.v_q, measurement_of(exact)[2], s.quat,
+                    s.w_q, r_true, r_d, att, f, m_l, exact.tension_n)
         _put(row, C_TAU, tau)
         _put(row, C_ROT, s.rotors)
         row[C_TAUT] = s.taut
@@ -253,26 +264,12 @@ def simulate_real(s0, m_l0, m_hat0, rc, sc, sensor_seed, n_lat, ac, cc, dt_s, ra
         _put(row, C_WIND, wind_at(s, rc))
         row[C_FRZ] = 1.0 if dg.frozen else 0.0
         along = v.dot(v.sub(s.p_l, cc.traj.start), cc.traj.t)
-        if not (math.isfinite(row[C_EP]) and math.isfinite(f) and math.isfinite(tau[0])
-                and math.isfinite(tau[1]) and math.isfinite(tau[2])):
-            status = DIVERGED
-            k += 1
-            break
-        if dg.ref.loc == end_loc:
-            in_end += 1
-        if (not cc.traj.transit_only and in_end > hold_steps) or (
-                cc.traj.transit_only and along >= transit_end_m):
-            status = COMPLETED
+        status, in_end = _end_check(row, f, tau, dg.ref.loc, end_loc, in_end, hold_steps,
+                                    cc.traj.transit_only, along, transit_end_m)
+        if status != TIMEOUT:
             k += 1
             break
         m_l = _fire_events(fired, ev_kind, ev_value, ev_delta, ev_step, k, k * dt_s, along, m_l)
         s = real_step(s, f, tau, m_l, dt_s, rc)
         k += 1
     return k, status
-
-
-@njit
-def _cable_dir(s):
-    d = v.sub(s.p_q, s.p_l)
-    n = v.norm(d)
-    return v.scale(1.0 / n, d) if n > 1e-9 else (0.0, 0.0, 1.0)

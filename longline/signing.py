@@ -106,7 +106,8 @@ def key_file_text(secret: bytes) -> str:
 
 
 def file_mode_problem(mode: int) -> str | None:
-    """Why a key file with this ``st_mode`` is refused, or None."""
+    """Why a file with this ``st_mode`` may not hold a secret (a MAVLink key, Zenoh credentials),
+    or None: as ssh judges a private key."""
     if not stat.S_ISREG(mode):
         return "is not a regular file"
     if mode & 0o077:

@@ -60,21 +60,9 @@ class SimResult:
     wall_time_s: float
 
 
-def realistic(m: Mission) -> bool:
-    """Does the mission fly the ``realistic`` plant model (slack cable, ground, rotors ...)?"""
-    plant = getattr(m, "plant", None)
-    return plant is not None and plant.model == "realistic"
-
-
-def ground_ops_on(m: Mission) -> bool:
-    """Locations 9-14 and the extended automaton (``companion.ground.enabled``; None: realistic)."""
-    on = m.companion.ground.enabled
-    return realistic(m) if on is None else on
-
-
 def companion_const(m: Mission) -> CompanionConst:
     """The compiled controller's constants for mission ``m`` (also used by the companion)."""
-    ext = ground_ops_on(m)
+    ext = m.ground_ops
     tc = traj_const(m.betas, m.start, m.landing, m.phases == "transit", ext)
     c = m.companion
     lc = LoadConst(c.model.quad_mass_kg, c.model.cable_length_m, c.model.gravity_m_s2,
@@ -87,14 +75,14 @@ def companion_const(m: Mission) -> CompanionConst:
                      math.radians(g.max_tilt_deg),
                      g.settle_time_s, g.slack_drop_m, g.setdown_offset_m, g.move_speed_m_s,
                      g.touchdown_speed_m_s, g.touchdown_time_s)
-    blend = realistic(m) if c.blend.enabled is None else c.blend.enabled
-    accel_ref = realistic(m) if c.filters.accel_source == "auto" else c.filters.accel_source == "reference"
+    blend = m.realistic if c.blend.enabled is None else c.blend.enabled
+    accel_ref = m.realistic if c.filters.accel_source == "auto" else c.filters.accel_source == "reference"
     t_max = c.model.max_thrust_n
     if t_max is None:
-        t_max = 4.0 * m.plant.rotors.max_thrust_per_rotor_n if realistic(m) else math.inf
+        t_max = 4.0 * m.plant.rotors.max_thrust_per_rotor_n if m.realistic else math.inf
     return CompanionConst(tc, lc, c.filters.accel_tau_s, c.filters.cable_ff_tau_s,
                           c.filters.attitude_ff_tau_s, gc, blend, c.blend.omega_rad_s,
-                          c.blend.max_jerk_m_s3, t_max, accel_ref, c.filters.load_velocity_tau_s)
+                          c.blend.max_jerk_m_s3, t_max, accel_ref)
 
 
 def build(m: Mission) -> Setup:
@@ -113,7 +101,7 @@ def build(m: Mission) -> Setup:
     kinds = [K.EV_TIME if e.at_time_s is not None else K.EV_LOAD_ALONG for e in m.events]
     values = [e.at_time_s if e.at_time_s is not None else e.at_load_along_m for e in m.events]
     real = None
-    if realistic(m):
+    if m.realistic:
         rc = realism_const(m.plant, m.vehicle, m.start.z_m)
         sc = sensor_const(m.plant.sensors)
         s_real = real_init_landed(tc.start, m.vehicle.load_mass_kg, rc, yaw, m.plant.wind.seed)
@@ -223,7 +211,7 @@ def _realistic_figures(r: SimResult, L: np.ndarray, c: dict, loc: np.ndarray) ->
     """Figures of the realistic plant: bodies vs the ground, rotors vs their limits, the mass
     estimate in cruise (location 5, from 3 s after each mass change). ``{}`` for the paper plant."""
     m = r.mission
-    if not realistic(m) or not len(L):
+    if not m.realistic or not len(L):
         return {}
     ground = m.start.z_m
     rot = L[:, c["rotor1_n"]:c["rotor4_n"] + 1]

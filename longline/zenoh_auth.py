@@ -22,10 +22,11 @@ import os
 import re
 import secrets
 import socket
-import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from longline.signing import file_mode_problem  # the one rule for a secret file: ssh's
 
 #: the environment variable that names a client's credentials file (like --zenoh-credentials)
 CREDENTIALS_ENV = "LONGLINE_ZENOH_CREDENTIALS"
@@ -138,22 +139,11 @@ def new_password() -> str:
 
 # ------------------------------------------------------------------ files
 
-def mode_problem(mode: int) -> str | None:
-    """Why a file of this ``st_mode`` may not hold a secret (``None``: it may), as ssh judges a
-    private key and ``longline.signing`` a MAVLink key."""
-    if not stat.S_ISREG(mode):
-        return "is not a regular file"
-    if mode & 0o077:
-        return (f"is accessible by group or others (mode {stat.S_IMODE(mode):04o}); "
-                "make it private with chmod 600")
-    return None
-
-
 def _read(path: Path, what: str) -> str:
     """A secret file's text; refused if missing, not private (mode 600) or not UTF-8."""
     p = Path(path)
     try:
-        why = mode_problem(p.stat().st_mode)
+        why = file_mode_problem(p.stat().st_mode)
     except FileNotFoundError:
         raise CredentialsError(f"{what} {p}: no such file") from None
     except OSError as e:

@@ -95,6 +95,18 @@ class Mission(Params):
         return PointM(x_m=s.x_m + self.betas.landing_distance_m, y_m=s.y_m, z_m=s.z_m)
 
     @property
+    def realistic(self) -> bool:
+        """Does the mission fly the ``realistic`` plant (slack cable, ground, rotors, wind ...)?"""
+        return self.plant.model == "realistic"
+
+    @property
+    def ground_ops(self) -> bool:
+        """Locations 9-14 and the extended automaton (``companion.ground.enabled``; None: on
+        exactly for the realistic plant)."""
+        on = self.companion.ground.enabled
+        return self.realistic if on is None else on
+
+    @property
     def distance_m(self) -> float:
         a, b = self.start, self.landing
         return math.hypot(b.x_m - a.x_m, b.y_m - a.y_m)
@@ -123,12 +135,11 @@ class Mission(Params):
                              f"point ({self.distance_m:.2f} m along the track)")
         from companion.plan import plan  # local: the plan needs the compiled automaton
 
-        ext = self.companion.ground.enabled
-        ext = self.plant.model == "realistic" if ext is None else ext
+        ext = self.ground_ops
         if ext and self.companion.ground.setdown_offset_m >= self.vehicle.cable_length_m:
             raise ValueError("companion.ground.setdown_offset_m: must be below the cable length "
                              f"({self.vehicle.cable_length_m:g} m), or the quad drags the load when it lands")
-        if self.plant.model == "realistic":
+        if self.realistic:
             from sitl_plant.params import realism_const
 
             try:

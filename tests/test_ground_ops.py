@@ -47,7 +47,7 @@ def test_fast_full_landing_is_valid_only_with_ground_operations():
     with pytest.raises(MissionError, match="cruise_speed_m_s"):
         parse_mission(dict(base))
     m = parse_mission(dict(base, plant={"model": "realistic"}))
-    assert sim.ground_ops_on(m)
+    assert m.ground_ops
 
 
 def test_blending_makes_the_acceleration_continuous_with_bounded_jerk():

@@ -34,15 +34,15 @@ import signal
 import subprocess
 import sys
 import time
-import uuid
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any, Iterator
 
 import pytest
 import yaml
 
 from tests.plant_helpers import PlantProcess, connect, free_udp_port, mavutil
+from tests.test_companion_sitl import tail, vehicle_name, wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "mission" / "examples"
@@ -95,25 +95,6 @@ sys.exit(0 if found else 3)
 
 
 # ------------------------------------------------------------------------------ helpers
-
-def wait_until(pred: Callable[[], Any], timeout: float, what: str, diag: Callable[[], str] = lambda: "",
-               period: float = 0.05) -> Any:
-    t_end = time.monotonic() + timeout
-    while True:
-        x = pred()
-        if x:
-            return x
-        if time.monotonic() >= t_end:
-            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}\n{diag()}")
-        time.sleep(period)
-
-
-def tail(path: Path, n: int = 3000) -> str:
-    try:
-        return path.read_text(errors="replace")[-n:]
-    except FileNotFoundError:
-        return f"({path} missing)"
-
 
 class Proc:
     """A child process with its output in a log file."""
@@ -252,8 +233,7 @@ class Rig:
 
 @pytest.fixture
 def rig(tmp_path, request):
-    name = request.node.name.replace("[", "-").replace("]", "")
-    r = Rig(tmp_path, f"t-{name}-{uuid.uuid4().hex[:8]}")
+    r = Rig(tmp_path, vehicle_name(request))
     try:
         yield r
     finally:

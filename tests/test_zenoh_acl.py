@@ -33,12 +33,13 @@ import threading
 import time
 import uuid
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import pytest
 import yaml
 
 from tests.plant_helpers import PlantProcess, free_udp_port
+from tests.test_companion_sitl import wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "mission" / "examples"
@@ -54,18 +55,6 @@ def free_tcp_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-def wait_until(pred: Callable[[], Any], timeout: float, what: str, diag: Callable[[], str] = lambda: "",
-               period: float = 0.05) -> Any:
-    t_end = time.monotonic() + timeout
-    while True:
-        x = pred()
-        if x:
-            return x
-        if time.monotonic() >= t_end:
-            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}\n{diag()}")
-        time.sleep(period)
 
 
 def cli(*args: str, env: dict | None = None, timeout: float = 60.0) -> subprocess.CompletedProcess:
