@@ -52,9 +52,9 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from longline import vec as v
-from longline.jit import njit
-from longline.vec import Vec3
+from longline.base import vec as v
+from longline.base.jit import njit
+from longline.base.vec import Vec3
 
 LO, R0V_RCF, M0V_RCF, R0V_MCF, M0V_MCF, L_R0F, L_HLZ, FA_HLZ = 1, 2, 3, 4, 5, 6, 7, 8
 TU, LT, M0V_R0F, SL, QL, OFF = 9, 10, 11, 12, 13, 14

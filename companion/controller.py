@@ -2,7 +2,7 @@
 attitude/thrust setpoint. Pure: state in, new state and setpoint out; time step injected.
 
 The setpoint is what goes on the wire to an autopilot (SET_ATTITUDE_TARGET): desired attitude
-quaternion (body → world, paper frames here; ``longline.frames`` converts at the wire), the
+quaternion (body → world, paper frames here; ``longline.base.frames`` converts at the wire), the
 desired body rate of eq (29) and the thrust in newtons (normalised at the wire).
 """
 
@@ -18,10 +18,10 @@ from companion.blend import BlendState, blend_init, blend_step
 from companion.ground_ops import GroundConst, GroundState
 from companion.load_control import LoadConst, control_force, desired_cable, desired_mu, mass_rate, mass_update
 from companion.setpoint import desired_rotation, thrust
-from longline import vec as v
-from longline.filters import Deriv3, RotRate, deriv3_init, deriv3_step, rotrate_init, rotrate_step
-from longline.jit import njit
-from longline.vec import Quat, Vec3
+from longline.base import vec as v
+from longline.base.filters import Deriv3, RotRate, deriv3_init, deriv3_step, rotrate_init, rotrate_step
+from longline.base.jit import njit
+from longline.base.vec import Quat, Vec3
 
 
 class CompanionConst(NamedTuple):

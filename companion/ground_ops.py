@@ -42,9 +42,9 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from longline import vec as v
-from longline.jit import njit
-from longline.vec import Vec3
+from longline.base import vec as v
+from longline.base.jit import njit
+from longline.base.vec import Vec3
 
 TU, LT, SL, QL, OFF = 9, 10, 12, 13, 14
 

@@ -2,7 +2,7 @@
 
 Conventions: world z up, ``q`` unit from load to quad, ``a = p̈_l + g e3`` the *measured* load
 acceleration plus gravity (a filtered derivative of the measured load velocity, see
-``longline.filters``), ``e_p = p_l - p_ld``, ``e_v = ṗ_l - ṗ_ld``.
+``longline.base.filters``), ``e_p = p_l - p_ld``, ``e_v = ṗ_l - ṗ_ld``.
 
 Two corrections to the equations as printed (derivation in docs/control.md):
 
@@ -18,9 +18,9 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from longline import vec as v
-from longline.jit import njit
-from longline.vec import Vec3
+from longline.base import vec as v
+from longline.base.jit import njit
+from longline.base.vec import Vec3
 
 
 class LoadConst(NamedTuple):

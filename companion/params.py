@@ -11,7 +11,7 @@ from typing import Literal
 
 from pydantic import AliasChoices, ConfigDict, Field, model_validator
 
-from longline.params import Params, param
+from longline.base.params import Params, param
 
 
 class ModelParams(Params):
@@ -57,7 +57,7 @@ class EstimatorParams(Params):
 
 
 class FilterParams(Params):
-    """Time constants of the filtered finite differences (see ``longline.filters``)."""
+    """Time constants of the filtered finite differences (see ``longline.base.filters``)."""
 
     accel_tau_s: float = param(0.0, "s", ge=0.0, le=1.0,
                                doc="measured load acceleration a of eqs (17), (26), from d(v_l)/dt")

@@ -1,3 +1,3 @@
-from longline.cli import main
+from longline.cli.app import main
 
 main()

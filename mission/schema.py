@@ -22,7 +22,7 @@ import yaml
 from pydantic import Field, ValidationError, model_validator
 
 from companion.params import Betas, CompanionParams
-from longline.params import Params, param
+from longline.base.params import Params, param
 from sitl_plant.params import AutopilotParams, RealismParams, VehicleParams
 
 SCHEMA = "longline.mission/1"
@@ -133,7 +133,7 @@ class Mission(Params):
         if self.phases == "transit" and self.betas.transit_end_m > self.distance_m:
             raise ValueError(f"betas.transit_end_m: {self.betas.transit_end_m:g} m is beyond the landing "
                              f"point ({self.distance_m:.2f} m along the track)")
-        from companion.plan import plan  # local: the plan needs the compiled automaton
+        from mission.compile import plan  # local: the plan needs the compiled automaton
 
         ext = self.ground_ops
         if ext and self.companion.ground.setdown_offset_m >= self.vehicle.cable_length_m:

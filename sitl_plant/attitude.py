@@ -4,7 +4,7 @@ Runs inside the plant's autopilot emulation at the physics rate. Its setpoint is
 companion sends over MAVLink (SET_ATTITUDE_TARGET): the desired attitude R_d (a quaternion),
 the desired body rate ω_qd (eq 29, computed by the companion) and the thrust. The angular
 acceleration feed-forward ω̇_qd of eq (33) is not on the wire: the autopilot obtains it by a
-filtered finite difference of the received ω_qd (``longline.filters``, time constant
+filtered finite difference of the received ω_qd (``longline.base.filters``, time constant
 ``AutopilotParams.rate_ff_tau_s``).
 """
 
@@ -12,9 +12,9 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from longline import vec as v
-from longline.jit import njit
-from longline.vec import Vec3
+from longline.base import vec as v
+from longline.base.jit import njit
+from longline.base.vec import Vec3
 
 
 class AttitudeOutput(NamedTuple):

@@ -1,6 +1,6 @@
 """The emulated autopilot: arming, modes, offboard attitude control, failsafe, hold, land,
 touchdown and payload release, around the plant physics. Pure: state in, new state out, time
-injected as integer microseconds; the MAVLink server (``sitl_plant.server``) is a thin adapter.
+injected as integer microseconds; the MAVLink server (``sitl_plant.server.plant_server``) is a thin adapter.
 
 Modes are PX4's custom modes (``custom_mode = main << 16 | sub << 24``) so that MAVSDK and
 QGroundControl read them as they read a PX4 vehicle:
@@ -37,8 +37,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-from longline import vec as v
-from longline.filters import Deriv3, deriv3_init, deriv3_step
+from longline.base import vec as v
+from longline.base.filters import Deriv3, deriv3_init, deriv3_step
 from sitl_plant.attitude import attitude_control, rate_control
 from sitl_plant.dynamics import PlantState, quad_position, quad_velocity, rk4_step
 from sitl_plant.params import AttitudeConst, PlantConst, RealConst, VehicleModeParams

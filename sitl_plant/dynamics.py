@@ -22,9 +22,9 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from longline import vec as v
-from longline.jit import njit
-from longline.vec import Quat, Vec3
+from longline.base import vec as v
+from longline.base.jit import njit
+from longline.base.vec import Quat, Vec3
 
 
 class PlantState(NamedTuple):

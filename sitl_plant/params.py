@@ -12,7 +12,7 @@ from typing import Literal, NamedTuple
 
 from pydantic import Field, StrictFloat, model_validator
 
-from longline.params import Params, param
+from longline.base.params import Params, param
 
 
 class VehicleParams(Params):

@@ -28,10 +28,10 @@ One step ``real_step(s, f_cmd, tau_cmd, m_l, dt, c)``:
    (mass-weighted, so it conserves linear momentum and the centre of mass), then the ground
    again (the ground wins: no body is ever below it).
 5. **Gusts**: three first-order Dryden (Gauss-Markov) filters on the world axes, advanced
-   exactly ``g += (φ - 1) g + σ √(1-φ²) n``, ``φ = e^(-dt/τ_g)``, with the seeded ``longline.rng``.
+   exactly ``g += (φ - 1) g + σ √(1-φ²) n``, ``φ = e^(-dt/τ_g)``, with the seeded ``longline.base.rng``.
 
 Everything is a plain function over NamedTuples of floats (numba-compiled through
-``longline.jit.njit``; the same source runs interpreted with ``NUMBA_DISABLE_JIT=1``).
+``longline.base.jit.njit``; the same source runs interpreted with ``NUMBA_DISABLE_JIT=1``).
 """
 
 from __future__ import annotations
@@ -39,10 +39,10 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from longline import vec as v
-from longline.jit import njit
-from longline.rng import RngState, rng_init, rng_normal3
-from longline.vec import Quat, Vec3
+from longline.base import vec as v
+from longline.base.jit import njit
+from longline.base.rng import RngState, rng_init, rng_normal3
+from longline.base.vec import Quat, Vec3
 
 M_MIN_KG = 1e-9  # a released load is kept as a (near) massless cable end
 M_DRAG_KG = 1e-6  # below this load mass the load has no drag (it would be stiff)

@@ -8,7 +8,7 @@ import pytest
 
 from companion import automaton as am
 from companion.params import Betas
-from companion.plan import plan, traj_const
+from mission.compile import plan, traj_const
 from mission.schema import PointM
 
 B = Betas()

@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 from PIL import Image
 
-from longline.kernel import COLUMNS
+from longline.sim.kernel import COLUMNS
 from mission.examples import EXAMPLES
 
 REPO = Path(__file__).resolve().parents[1]

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from longline import sim
-from longline import kernel as K
-from longline.kernel import COLUMNS
-from longline.sweep import SWEEPS, base_mission, plan
+from longline.sim import run as sim
+from longline.sim import kernel as K
+from longline.sim.kernel import COLUMNS
+from longline.tools.sweep import SWEEPS, base_mission, plan
 
 
 def missions(sd):

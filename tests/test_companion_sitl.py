@@ -221,7 +221,7 @@ class Rig:
 
     def start_plant(self, mission: Path, clock: str = "lockstep", load_mass_kg: float | None = None) -> PlantProcess:
         """The plant configured as ``longline fly`` configures it for ``mission``."""
-        from companion.main import plant_config_for
+        from companion.node.main import plant_config_for
         from mission.schema import load_mission
 
         data = plant_config_for(load_mission(mission))
@@ -305,8 +305,8 @@ def plant_event_time_us(log: str, event: str) -> int:
 # ------------------------------------------------------------------------------ 1. longline fly
 
 def test_fly_lockstep_lands_and_agrees_with_the_in_process_simulator(tmp_path):
-    from longline import sim
-    from longline.kernel import COLUMNS
+    from longline.sim import run as sim
+    from longline.sim.kernel import COLUMNS
     from mission.schema import load_mission
 
     path = EXAMPLES / "paper-mass.yaml"
@@ -540,7 +540,7 @@ def _mission_json(path: Path, **changes: Any) -> str:
 
 
 def test_bad_missions_and_commands_over_zenoh_are_refused_and_change_nothing(rig):
-    from longline.ops import wait_for_vehicle
+    from longline.tools.ops import wait_for_vehicle
 
     ff = EXAMPLES / "firefighting.yaml"
     good = EXAMPLES / "paper-mass.yaml"

@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 from companion import load_control as L
 from companion import setpoint as SP
 from companion.params import EstimatorParams, GainParams, ModelParams
-from longline import vec as v
+from longline.base import vec as v
 from sitl_plant import attitude as A
 from sitl_plant import dynamics as D
 from sitl_plant.params import AutopilotParams, VehicleParams, attitude_const, plant_const

@@ -31,7 +31,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from longline import vec as v
+from longline.base import vec as v
 from sitl_plant import dynamics as D
 from sitl_plant.params import VehicleParams, plant_const
 

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-from longline.faultproxy import FaultModel, FaultSpec, FaultSpecError, load_proxy_spec
+from longline.tools.faultproxy import FaultModel, FaultSpec, FaultSpecError, load_proxy_spec
 from tests.plant_helpers import PlantProcess, connect, free_udp_port
 from tests.test_companion_sitl import EXAMPLES, PY, ROOT, Rig, cli, tail, vehicle_name, wait_until
 
@@ -356,7 +356,7 @@ def test_kill_9_campaign_plant_lands_with_the_load_and_logs_are_intact(tmp_path)
     """Two seeded runs of ``longline chaos kill`` (seed 2: kills at 9.0 s and 4.6 s of the flight);
     the note's ten runs are ``--runs 10 --seed 1``. The campaign's own checks must pass, and the
     leftovers are checked again here from the files."""
-    from longline.kernel import COLUMNS
+    from longline.sim.kernel import COLUMNS
 
     out = tmp_path / "chaos"
     res = cli("chaos", "kill", "--runs", "2", "--seed", "2", "--jobs", "2", "--out", str(out), timeout=900)

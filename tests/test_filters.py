@@ -1,4 +1,4 @@
-"""``longline.filters``: the filtered finite differences against exact and analytic answers."""
+"""``longline.base.filters``: the filtered finite differences against exact and analytic answers."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from longline import filters as F
+from longline.base import filters as F
 
 SET = settings(max_examples=150, deadline=None)
 

@@ -8,8 +8,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from longline import frames
-from longline.vec import quat_normalize, quat_to_mat
+from longline.base import frames
+from longline.base.vec import quat_normalize, quat_to_mat
 
 D = np.diag([1.0, -1.0, -1.0])
 finite = st.floats(-1e3, 1e3, allow_nan=False)

@@ -1,5 +1,5 @@
 """Fuzzing the parsers (docs/fuzzing.md): hypothesis drives the structure-aware generator of
-``longline.fuzz`` into real processes and sessions, and the atheris harnesses of ``tests/fuzz/``
+``longline.tools.fuzz`` into real processes and sessions, and the atheris harnesses of ``tests/fuzz/``
 run for a bounded number of inputs (skipped when atheris is not installed).
 
 (a) MAVLink: batches of datagrams (valid messages of the common dialect with any field values,
@@ -45,7 +45,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pydantic import BaseModel
 
-from longline import fuzz as fz
+from longline.tools import fuzz as fz
 
 M = fz.M
 ROOT = Path(__file__).resolve().parents[1]
@@ -68,7 +68,7 @@ F64 = st.one_of(st.sampled_from(fz.INTERESTING_F64), st.floats())
 
 
 class HypoDraw:
-    """``longline.fuzz.Draw`` from hypothesis' ``st.data()``: hypothesis searches and shrinks the
+    """``longline.tools.fuzz.Draw`` from hypothesis' ``st.data()``: hypothesis searches and shrinks the
     generator's choices."""
 
     def __init__(self, data: Any):
@@ -171,7 +171,7 @@ def test_regression_plant_answers_timesync(plants):
 
 @pytest.fixture(scope="module")
 def mission():
-    from companion.main import warm_up
+    from companion.node.main import warm_up
     from mission.schema import load_mission
 
     warm_up()
@@ -184,8 +184,8 @@ class CompanionRig:
     everything sent before (a barrier frame that ``_digest`` ignores, seen by a pymavlink hook)."""
 
     def __init__(self, mission, load_source: str = "odometry"):
-        from companion.flight import Companion, Request
-        from companion.mavlink_link import MavlinkLink
+        from companion.node.flight import Companion, Request
+        from companion.node.mavlink_link import MavlinkLink
 
         self.Request = Request
         self.port = fz.free_udp_port()
@@ -360,7 +360,7 @@ def test_regression_companion_refuses_non_finite_telemetry_and_others_acks(missi
     """Found by the fuzz: NaN/inf attitude, position, parameters and named values from the
     autopilot went into the view (and from there into the control law), and a COMMAND_ACK
     addressed to another system acknowledged the companion's own pending command."""
-    from companion.mavlink_link import M as LM
+    from companion.node.mavlink_link import M as LM
 
     rig = CompanionRig(mission)
     try:
@@ -493,7 +493,7 @@ def mission_dir(tmp_path_factory):
 @budget(60)
 @given(doc=st.deferred(lambda: model_dicts(_mission_model())), fmt=st.sampled_from(("json", "yaml")))
 def test_mission_structures_near_the_schema_only_mission_error(mission_dir, doc, fmt):
-    from companion.bus import parse_mission_payload
+    from companion.node.bus import parse_mission_payload
     from mission.schema import load_mission, parse_mission
 
     direct = _check_mission_outcome(parse_mission, doc)
@@ -569,7 +569,7 @@ def test_regression_long_mission_validates_in_one_pass():
 @budget(150)
 @given(data=st.data())
 def test_parse_command_only_value_error(data):
-    from companion.bus import parse_command
+    from companion.node.bus import parse_command
 
     payload = fz.command_payload(HypoDraw(data)) if data.draw(st.booleans()) else data.draw(st.binary(max_size=200))
     try:
@@ -582,7 +582,7 @@ def test_parse_command_only_value_error(data):
 @budget(150)
 @given(data=st.data())
 def test_parse_load_sample_only_value_error(data):
-    from companion.bus import parse_load_sample
+    from companion.node.bus import parse_load_sample
 
     payload = fz.load_payload(HypoDraw(data)) if data.draw(st.booleans()) else data.draw(st.binary(max_size=200))
     try:
@@ -595,7 +595,7 @@ def test_parse_load_sample_only_value_error(data):
 @budget(40)
 @given(data=st.data())
 def test_parse_mission_payload_only_mission_error(data):
-    from companion.bus import parse_mission_payload
+    from companion.node.bus import parse_mission_payload
 
     d = HypoDraw(data)
     kind = d.pick(("variant", "bytes", "text"))
@@ -631,7 +631,7 @@ CRASHED_PAYLOADS = [  # found by the fuzz: (parser, payload) that raised an undo
 @pytest.mark.parametrize("which,payload", CRASHED_PAYLOADS,
                          ids=[f"{w}-{i}" for i, (w, _) in enumerate(CRASHED_PAYLOADS)])
 def test_regression_payloads_that_crashed_the_parsers(which, payload):
-    from companion.bus import parse_command, parse_load_sample, parse_mission_payload
+    from companion.node.bus import parse_command, parse_load_sample, parse_mission_payload
     from mission.schema import MissionError
 
     fn, err = {"command": (parse_command, ValueError), "mission": (parse_mission_payload, MissionError),
@@ -648,7 +648,7 @@ def zenoh_rig(mission, tmp_path_factory):
     own loop on a thread, a client session connected to it."""
     import zenoh
 
-    from companion.bus import ZenohBus
+    from companion.node.bus import ZenohBus
 
     port = fz.free_udp_port()  # a free TCP port too, in practice
     endpoint = f"tcp/127.0.0.1:{port}"
@@ -720,7 +720,7 @@ def _query(z, what: str, payload: bytes) -> dict:
 @budget(12)
 @given(data=st.data())
 def test_zenoh_every_payload_gets_a_reply_and_only_documented_errors(zenoh_rig, data):
-    from companion.bus import parse_load_sample
+    from companion.node.bus import parse_load_sample
 
     z, d = zenoh_rig, HypoDraw(data)
     dropped0 = z["bus"].dropped
@@ -779,7 +779,7 @@ def test_atheris_harness(harness, tmp_path):
 def test_cli_fuzz_help_and_bad_flags(tmp_path):
     from typer.testing import CliRunner
 
-    from longline.cli import app
+    from longline.cli.app import app
 
     runner = CliRunner()
     res = runner.invoke(app, ["fuzz", "--help"])
@@ -788,6 +788,6 @@ def test_cli_fuzz_help_and_bad_flags(tmp_path):
                  ["--json", str(tmp_path)]):
         res = runner.invoke(app, ["fuzz", *args])
         assert res.exit_code == 2, (args, res.output)
-    with pytest.raises(SystemExit) as e:  # python -m longline.fuzz is the same command
+    with pytest.raises(SystemExit) as e:  # python -m longline.tools.fuzz is the same command
         fz.main(["--frames", "-5"])
     assert e.value.code == 2

@@ -13,10 +13,10 @@ from companion import automaton as am
 from companion.blend import blend_init, blend_step
 from companion.controller import companion_init, companion_step
 from companion.params import Betas
-from companion.plan import plan
-from longline import kernel as K
-from longline import sim
-from longline.kernel import measure
+from mission.compile import plan
+from longline.sim import kernel as K
+from longline.sim import run as sim
+from longline.sim.kernel import measure
 from mission.examples import EXAMPLES
 from mission.schema import MissionError, PointM, load_mission, parse_mission
 

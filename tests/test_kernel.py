@@ -12,7 +12,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from longline import sim
+from longline.sim import run as sim
 from mission.examples import EXAMPLES
 from mission.schema import load_mission
 
@@ -32,7 +32,7 @@ def test_compiled_kernel_matches_the_interpreted_equations(tmp_path, name):
     path = tmp_path / "slow.npy"
     code = textwrap.dedent(f"""
         import numpy as np
-        from longline.jit import JIT_ENABLED
+        from longline.base.jit import JIT_ENABLED
         assert not JIT_ENABLED
         from tests.test_kernel import _run
         np.save({str(path)!r}, _run({STEPS}, {name!r}))

@@ -454,7 +454,7 @@ def test_gripper_release_in_flight(plants):
 # --------------------------------------------------------------------------- 4. commands
 
 def test_commands_intervals_requests_and_params(plants):
-    from sitl_plant.server import PARAMS
+    from sitl_plant.server.plant_server import PARAMS
 
     p = plants("realtime")
     c = Client(p)

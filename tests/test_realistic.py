@@ -1,5 +1,5 @@
 """``sitl_plant.realistic`` (slack cable, ground contact, rotors, wind, drag, sensors) and
-``longline.rng`` against conservation laws, contact rules and statistics.
+``longline.base.rng`` against conservation laws, contact rules and statistics.
 
 Oracles: linear momentum through the jerk (the impulse and the tension are internal, so the
 momentum changes only by the integral of thrust + gravity); restitution (the relative speed
@@ -24,8 +24,8 @@ import numba
 import numpy as np
 import pytest
 
-from longline import vec as v
-from longline.rng import rng_init, rng_normal, rng_uniform
+from longline.base import vec as v
+from longline.base.rng import rng_init, rng_normal, rng_uniform
 from sitl_plant import dynamics as D
 from sitl_plant import realistic as R
 from sitl_plant.params import (PlantConfig, RealismParams, SensorParams, VehicleParams, plant_const,
@@ -391,7 +391,7 @@ def test_compiled_and_interpreted_give_the_same_numbers(tmp_path):
     path = tmp_path / "slow.npy"
     code = textwrap.dedent(f"""
         import numpy as np
-        from longline.jit import JIT_ENABLED
+        from longline.base.jit import JIT_ENABLED
         assert not JIT_ENABLED
         from tests.test_realistic import scenario
         np.save({str(path)!r}, scenario())

@@ -52,14 +52,14 @@ M = mavutil.mavlink
 COMPANION_COMPID = M.MAV_COMP_ID_ONBOARD_COMPUTER
 
 # A Zenoh subscriber in its own process, with the companion's own Zenoh configuration
-# (``companion.bus.zenoh_config``: peer mode, or a client of ENDPOINT): records every
+# (``longline.base.zenoh_config.zenoh_config``: peer mode, or a client of ENDPOINT): records every
 # telemetry/state and telemetry/event sample of one vehicle as a JSON line with its arrival time
 # (CLOCK_MONOTONIC, comparable across processes), writes PATH.ready once the vehicle's liveliness
 # token has answered, and exits when its stdin is closed or after DURATION_S.
 OBSERVER = r"""
 import json, sys, threading, time
 import zenoh
-from companion.bus import zenoh_config
+from longline.base.zenoh_config import zenoh_config
 vehicle, path, duration, endpoint = sys.argv[1], sys.argv[2], float(sys.argv[3]), sys.argv[4]
 lock = threading.Lock()
 fh = open(path, "w", buffering=1)
@@ -191,7 +191,7 @@ class Rig:
     def start_plant(self, mission: Path, **modes: float) -> PlantProcess:
         """The lockstep plant configured as ``longline fly`` configures it, ``modes`` overriding
         its autopilot's mode parameters (e.g. ``failsafe_hold_s``)."""
-        from companion.main import plant_config_for
+        from companion.node.main import plant_config_for
         from mission.schema import load_mission
 
         data = plant_config_for(load_mission(mission))
@@ -252,7 +252,7 @@ def zsession(endpoint: str | None = None) -> Iterator[Any]:
     client of ``endpoint``)."""
     import zenoh
 
-    from companion.bus import zenoh_config
+    from longline.base.zenoh_config import zenoh_config
 
     s = zenoh.open(zenoh_config(endpoint, None))
     try:
@@ -495,7 +495,7 @@ def test_zenoh_router_restart_mid_flight(rig, tmp_path):
     assert res.returncode == 0 and "phase=" in res.stdout, res
     in_flight = "phase=flying" in res.stdout
     # meanwhile, the same mission undisturbed, in process
-    from longline import sim
+    from longline.sim import run as sim
     from mission.schema import load_mission
 
     ref = sim.summarize(sim.run(load_mission(mission)))

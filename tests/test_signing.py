@@ -31,7 +31,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
-from longline import signing as sg  # noqa: E402
+from longline.base import signing as sg  # noqa: E402
 from tests.plant_helpers import PlantProcess, free_udp_port  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -450,7 +450,7 @@ def test_a_ground_station_sees_the_vehicle_only_with_the_key(tmp_path):
 # ------------------------------------------------------------------------------ the companion
 
 def test_companion_link_ignores_forged_telemetry_and_survives_the_forged_future_frame():
-    from companion.mavlink_link import MavlinkLink
+    from companion.node.mavlink_link import MavlinkLink
 
     secret = os.urandom(32)
     port = free_udp_port()

@@ -22,8 +22,8 @@ distributed = pytest.importorskip("distributed")
 
 from typer.testing import CliRunner  # noqa: E402
 
-from longline import sweep as S  # noqa: E402
-from longline.cli import app  # noqa: E402
+from longline.tools import sweep as S  # noqa: E402
+from longline.cli.app import app  # noqa: E402
 from mission.examples import EXAMPLES  # noqa: E402
 from mission.schema import load_mission  # noqa: E402
 from sitl_plant.params import AutopilotParams  # noqa: E402

@@ -1,4 +1,4 @@
-"""Property tests of ``longline.vec`` against independent numpy formulas.
+"""Property tests of ``longline.base.vec`` against independent numpy formulas.
 
 Every reference here is written from the textbook definition (Rodrigues' formula for a unit
 quaternion, the Hamilton product as a 4x4 left-multiplication matrix, ``numpy.cross`` ...), not
@@ -13,7 +13,7 @@ import numpy as np
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from longline import vec as v
+from longline.base import vec as v
 
 SET = settings(max_examples=200, deadline=None)
 

@@ -96,10 +96,10 @@ def client_config(endpoint: str, user: str | None = None, password: str | None =
 
 
 def open_as(sec: "Security", who: str):
-    """A client session with the credentials file of ``who`` (through companion.bus.zenoh_config)."""
+    """A client session with the credentials file of ``who`` (through longline.base.zenoh_config.zenoh_config)."""
     import zenoh
 
-    from companion.bus import zenoh_config
+    from longline.base.zenoh_config import zenoh_config
 
     return zenoh.open(zenoh_config(sec.endpoint, None, sec.cred[who]))
 
@@ -180,7 +180,7 @@ def sec(tmp_path_factory):
 def test_the_router_refuses_sessions_without_valid_credentials(sec):
     import zenoh
 
-    from longline.zenoh_auth import router_setup
+    from longline.tools.router import router_setup
 
     log = " ".join(sec.router.text().split())
     assert "user/password (3 users)" in log and "access control on (default deny" in log, log
@@ -261,7 +261,7 @@ def test_operator_commands_while_rogue_sessions_are_refused_and_change_nothing(s
     cmd_key, mission_key = f"longline/{vehicle}/cmd", f"longline/{vehicle}/mission"
     good = _mission(tmp_path, "acl-flight", 0.15)
     rogue_mission = _mission(tmp_path, "rogue-mission", 0.45)
-    from companion.main import plant_config_for
+    from companion.node.main import plant_config_for
     from mission.schema import load_mission
 
     cfg = tmp_path / "plant-config.json"
@@ -431,8 +431,8 @@ def test_operator_commands_while_rogue_sessions_are_refused_and_change_nothing(s
 def test_bad_credentials_and_router_configs_are_refused_before_anything_starts(tmp_path):
     from typer.testing import CliRunner
 
-    from longline.cli import app
-    from longline.zenoh_auth import (CredentialsError, issue_credentials, parse_credentials, parse_dictionary,
+    from longline.cli.app import app
+    from longline.base.zenoh_config import (CredentialsError, issue_credentials, parse_credentials, parse_dictionary,
                                      router_setup)
 
     good = "operator:" + "p" * 20

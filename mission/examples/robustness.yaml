@@ -1,6 +1,6 @@
 # Base mission of `longline sweep robustness` (issue 6): the realistic plant, flown over
 # masses 0.02-0.3 kg x cruise 0.25-3.5 m/s x wind 0-2 m/s x model mismatch ±20 % on the quad's
-# mass and inertia (longline/sweep.py holds the axes). A 45 m track with 0.35 m/s^2 forward
+# mass and inertia (longline/tools/sweep.py holds the axes). A 45 m track with 0.35 m/s^2 forward
 # acceleration and deceleration, so that every cruise speed is reached and held; no mass drop
 # (the lightest load is 0.02 kg). Everything else as paper-mass-realistic.yaml.
 schema: longline.mission/1

@@ -22,11 +22,11 @@ if str(ROOT) not in sys.path:
 
 import atheris  # noqa: E402
 
-from longline import fuzz as F  # noqa: E402
+from longline.tools import fuzz as F  # noqa: E402
 
 
 class AtherisDraw:
-    """``longline.fuzz.Draw`` from a ``FuzzedDataProvider``: libFuzzer's mutations steer the
+    """``longline.tools.fuzz.Draw`` from a ``FuzzedDataProvider``: libFuzzer's mutations steer the
     structure-aware generator (exhausted input reads as zeros: the generator ends)."""
 
     def __init__(self, fdp: "atheris.FuzzedDataProvider"):

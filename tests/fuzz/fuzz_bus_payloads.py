@@ -1,8 +1,8 @@
-"""atheris: Zenoh payloads into the companion's parsers (``companion.bus``): ``parse_command``
+"""atheris: Zenoh payloads into the companion's parsers (``companion.node.bus``): ``parse_command``
 (only ``ValueError``), ``parse_mission_payload`` (only ``MissionError``) and
 ``parse_load_sample`` (only ``ValueError``; what it returns is finite).
 
-Inputs: raw bytes, or the generator's payloads (``longline.fuzz.command_payload``,
+Inputs: raw bytes, or the generator's payloads (``longline.tools.fuzz.command_payload``,
 ``load_payload``, a mission variant as JSON/YAML).
 """
 
@@ -14,7 +14,7 @@ import math
 import atheris
 import yaml
 
-from companion import bus
+from companion.node import bus
 from mission.examples import EXAMPLES
 from mission.schema import MissionError
 

@@ -12,7 +12,7 @@ import math
 import atheris
 from pymavlink.dialects.v20 import common as M
 
-from companion.mavlink_link import MavlinkLink
+from companion.node.mavlink_link import MavlinkLink
 
 LINK = MavlinkLink(f"udpin://127.0.0.1:{F.free_udp_port()}")
 instrument(MavlinkLink._digest, MavlinkLink._acceptable, MavlinkLink._payload_report, M.MAVLink.parse_char,

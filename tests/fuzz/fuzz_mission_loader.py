@@ -1,7 +1,7 @@
 """atheris: mission files into ``mission.schema.load_mission`` (read, YAML/JSON, validation).
 
 A finding: any exception other than ``MissionError``. Inputs: raw bytes as a ``.yaml`` or
-``.json`` file, or a variant of an example mission (``longline.fuzz.mission_variant``) written as
+``.json`` file, or a variant of an example mission (``longline.tools.fuzz.mission_variant``) written as
 JSON or YAML.
 """
 

@@ -5,7 +5,7 @@ accepted setpoint also runs the physics and the telemetry).
 A finding: an exception out of ``_receive``, an exception its catch-all turned into ``rx_bad``
 (logged as "error handling"), or a change of state by a datagram of the ``invalid_only`` kind.
 Inputs: raw bytes (libFuzzer's own mutations) or the structure-aware generator
-(``longline.fuzz.plant_datagram``) driven by the bytes.
+(``longline.tools.fuzz.plant_datagram``) driven by the bytes.
 """
 
 from common import AtherisDraw, F, instrument, main  # noqa: I001
@@ -14,7 +14,7 @@ import atheris
 from pymavlink.dialects.v20 import common as M
 
 from sitl_plant.params import PlantConfig
-from sitl_plant.server import Clock, PlantServer
+from sitl_plant.server.plant_server import Clock, PlantServer
 
 ADDR = ("127.0.0.1", 9)  # the discard port: replies go nowhere
 

@@ -1,0 +1,126 @@
+"""``longline companion`` and ``longline fly``: the processes around ``companion.node.flight``."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+from companion.node.flight import Companion, RequestError, mission_for_mavlink
+from companion.node.mavlink_link import MavlinkLink
+from mission.schema import Mission
+
+
+def run_companion(mavlink_url: str, vehicle: str, profile: str, mission: Mission | None, autostart: bool,
+                  out_dir: Path | None, exit_when_done: bool, zenoh_args: dict[str, Any] | None,
+                  rate_hz: float | None = None, load_source: str = "odometry",
+                  load_rate_hz: float | None = None, load_key: str | None = None,
+                  signing_key: bytes | None = None) -> dict | None:
+    warm_up()
+    link = MavlinkLink(mavlink_url, load_source=load_source, signing_key=signing_key)
+    bus = None
+    if zenoh_args is not None:
+        from companion.node.bus import ZenohBus
+
+        bus = ZenohBus(vehicle, **zenoh_args)
+    comp = Companion(link, vehicle, profile, rate_hz=rate_hz, out_dir=out_dir, bus=bus,
+                     exit_when_done=exit_when_done, load_rate_hz=load_rate_hz, load_key=load_key)
+    if bus is not None:
+        bus.attach(comp)
+    try:
+        if mission is not None:
+            mission_for_mavlink(mission)
+            comp.requests.put(_req("mission", mission))
+        comp.autostart = autostart
+        return comp.run()
+    finally:
+        link.close()
+        if link.verifier is not None:
+            print(f"[companion] signing counters: {link.verifier.counters.as_dict()}", file=sys.stderr, flush=True)
+        if bus is not None:
+            bus.close()
+
+
+def warm_up() -> None:
+    """Load (or compile) the control law before connecting, so that the first control step does
+    not stall the loop for seconds (which would look like a lost link)."""
+    from longline.sim.run import build
+    from mission.examples import EXAMPLES
+    from mission.schema import load_mission
+
+    from companion.controller import companion_init, companion_step
+
+    su = build(load_mission(EXAMPLES / "paper-velocity.yaml"))
+    s = su.s0
+    from longline.sim.kernel import measure
+
+    meas = measure(s, su.pc)
+    companion_step(companion_init(meas, 0.0, su.cc), meas, 0.004, su.cc)
+    # the compiled helpers the flight's first log row and measurement call: compiling one on first
+    # use (mat_frob2 ~0.7 s) stalled the setpoint stream right after take-off (docs/faults.md)
+    from longline.base import vec as v
+
+    r = v.quat_to_mat(s.quat)
+    a, b = (0.1, 0.2, 0.9), (0.0, 0.0, 1.0)
+    v.vee_skew_part(v.mat_t_mul(r, r))
+    v.mat_frob2(v.mat_sub(r, r))
+    v.mat_col(r, 2)
+    v.normalize(v.axpy(0.5, v.cross(a, b), v.proj_perp(b, v.scale(2.0, v.sub(a, b)))))
+    v.dot(a, b) + v.norm(a)
+
+
+def _req(kind: str, payload: Any):
+    from companion.node.flight import Request
+
+    return Request(kind, payload)
+
+
+def plant_config_for(m: Mission) -> dict:
+    """The plant's config for a mission flown by ``longline fly`` (its truth sections)."""
+    return {"vehicle": m.vehicle.model_dump(), "autopilot": m.autopilot.model_dump(),
+            "realism": m.plant.model_dump(), "physics_rate_hz": m.sim.physics_rate_hz,
+            "lockstep_period_ms": int(round(1000.0 / m.companion.rate_hz))}
+
+
+def fly(mission_path: Path, m: Mission, out: Path, realtime: bool, port: int, vehicle: str,
+        signing_key_file: Path | None = None) -> dict | None:
+    """Plant and companion as separate processes on loopback; returns the companion's summary.
+
+    The children run with ``python -P`` so that a ``mission/`` folder in the working directory
+    (e.g. a copy of the examples) cannot shadow the installed ``mission`` package. A signing
+    key reaches them through the environment, never their command line: ``signing_key_file``
+    as ``LONGLINE_MAVLINK_KEY_FILE``, else whatever key variable this process has."""
+    from longline.base.signing import ENV_KEY, ENV_KEY_FILE
+
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "plant-config.json").write_text(json.dumps(plant_config_for(m), indent=2) + "\n")
+    env = dict(os.environ, MAVLINK20="1")
+    if signing_key_file is not None:
+        env.pop(ENV_KEY, None)
+        env[ENV_KEY_FILE] = str(Path(signing_key_file).resolve())
+    clock = "realtime" if realtime else "lockstep"
+    plant = subprocess.Popen([sys.executable, "-P", "-m", "longline", "plant", "--mavlink", f"udpin://127.0.0.1:{port}",
+                              "--clock", clock, "--config", str(out / "plant-config.json"),
+                              "--tlog", str(out / "plant.tlog"), "--stats", str(out / "plant-stats.json")],
+                             env=env, stdout=open(out / "plant.log", "w"), stderr=subprocess.STDOUT)
+    try:
+        comp = subprocess.run([sys.executable, "-P", "-m", "longline", "companion", "--mavlink",
+                               f"udpout://127.0.0.1:{port}", "--vehicle", vehicle, "--autopilot", "longline",
+                               "--mission", str(mission_path), "--start", "--exit-when-done", "--out", str(out)],
+                              env=env)
+        if comp.returncode not in (0, 1):
+            raise RuntimeError(f"companion exited with {comp.returncode}")
+    finally:
+        plant.terminate()
+        try:
+            plant.wait(10)
+        except subprocess.TimeoutExpired:
+            plant.kill()
+    p = out / "summary.json"
+    return json.loads(p.read_text()) if p.exists() else None
+
+
+__all__ = ["run_companion", "fly", "RequestError"]
