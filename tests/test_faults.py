@@ -21,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-from longline.tools.faultproxy import FaultModel, FaultSpec, FaultSpecError, load_proxy_spec
+from longline.sim.faultmodel import FaultModel, FaultSpec, FaultSpecError, load_proxy_spec
 from tests.plant_helpers import PlantProcess, connect, free_udp_port
 from tests.test_companion_sitl import EXAMPLES, PY, ROOT, Rig, cli, tail, vehicle_name, wait_until
 

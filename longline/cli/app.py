@@ -622,7 +622,8 @@ def proxy(
 ) -> None:
     """MAVLink fault-injection proxy (seeded): loss, duplication, reordering, latency, jitter.
     Counters per direction are printed as JSON on exit (SIGINT/SIGTERM). docs/faults.md."""
-    from longline.tools.faultproxy import FaultProxy, FaultSpecError, ProxyUrlError, load_proxy_spec
+    from longline.sim.faultmodel import FaultSpecError, load_proxy_spec
+    from longline.tools.faultproxy import FaultProxy, ProxyUrlError
 
     try:
         spec = load_proxy_spec(config, seed, loss_probability=loss, duplicate_probability=duplicate,

@@ -24,7 +24,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from longline.tools.faultproxy import FaultModel, FaultSpecError, ProxySpec, load_proxy_spec
+from longline.sim.faultmodel import FaultModel, FaultSpecError, ProxySpec, load_proxy_spec
 
 
 def fly(mission_path: Path, spec: ProxySpec, max_time_s: float | None = None, events: bool = True) -> dict[str, Any]:
