@@ -38,10 +38,12 @@ import math
 from dataclasses import dataclass, replace
 
 from longline.base import vec as v
-from longline.base.filters import Deriv3, deriv3_init, deriv3_step
-from sitl_plant.attitude import attitude_control, rate_control
+from longline.base.filters import Deriv3, deriv3_init
+from sitl_plant.attitude import attitude_control
 from sitl_plant.dynamics import PlantState, quad_position, quad_velocity, rk4_step
+from sitl_plant.offboard import offboard_tick
 from sitl_plant.params import AttitudeConst, PlantConst, RealConst, VehicleModeParams
+from sitl_plant.payload import LOAD_MASS_FLOOR_KG, apply_mass_change
 from sitl_plant.realistic import RealState, real_init_landed, real_step
 
 
@@ -53,6 +55,8 @@ MODE_POSCTL = custom_mode(3)
 MODE_HOLD = custom_mode(4, 3)
 MODE_LAND = custom_mode(4, 6)
 MODE_OFFBOARD = custom_mode(6)
+_IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)  # r_d placeholder of a rate-only setpoint
+
 MODE_NAMES = {MODE_POSCTL: "POSCTL", MODE_HOLD: "AUTO.LOITER", MODE_LAND: "AUTO.LAND",
               MODE_OFFBOARD: "OFFBOARD"}
 
@@ -177,12 +181,12 @@ def land(st: VehicleState, c: Consts) -> tuple[VehicleState, bool, str]:
 def release(st: VehicleState, c: Consts, amount_kg: float | None = None) -> tuple[VehicleState, bool, str]:
     """DO_GRIPPER release: the true load mass drops by ``amount_kg`` (default: the configured
     ``gripper_release_kg``; 0 means the whole load)."""
-    if st.m_l <= 0.0:
+    if st.m_l <= LOAD_MASS_FLOOR_KG:
         return st, False, "release denied: no load left"
     amount = c.mp.gripper_release_kg if amount_kg is None or amount_kg <= 0.0 else amount_kg
     if amount <= 0.0 or amount >= st.m_l:
         amount = st.m_l
-    return (replace(st, m_l=st.m_l - amount, released_kg=st.released_kg + amount), True,
+    return (replace(st, m_l=apply_mass_change(st.m_l, -amount), released_kg=st.released_kg + amount), True,
             f"released {amount:.3f} kg")
 
 
@@ -242,13 +246,11 @@ def step(st: VehicleState, c: Consts) -> tuple[VehicleState, list[str]]:
     f, tau = 0.0, zero
     if st.armed and st.mode == MODE_OFFBOARD and st.sp is not None:
         sp = st.sp
-        rate_ff = deriv3_step(rate_ff, sp.w_d, dt, c.ac.rate_ff_tau_s)
-        r = v.quat_to_mat(s.quat)
-        if sp.quat_d is None:
-            tau = rate_control(s.w_q, sp.w_d, rate_ff.d, c.ac)
-        else:
-            tau = attitude_control(r, s.w_q, v.quat_to_mat(sp.quat_d), sp.w_d, rate_ff.d, c.ac).tau
-        f = sp.thrust_n
+        tracking = sp.quat_d is not None
+        r_d = v.quat_to_mat(sp.quat_d) if tracking else _IDENTITY
+        rate_ff, att, f = offboard_tick(rate_ff, v.quat_to_mat(s.quat), s.w_q, r_d, sp.w_d, sp.thrust_n,
+                                        dt, c.ac, tracking)
+        tau = att.tau
     elif st.armed and not st.pinned and st.mode in (MODE_HOLD, MODE_LAND, MODE_POSCTL):
         f, tau, vel_int = _hold_land_control(st, c, dt)
     if c.rc is not None:

@@ -1,6 +1,6 @@
 """Physics of a quadrotor carrying a point-mass load on a massless, rigid (always taut) cable.
 
-Paper frames (DESIGN.md): world x forward, y left, z up, gravity ``-g e3``; the body z axis is
+Paper frames (DESIGN.md): world NWU (x north, y west, z up), gravity ``-g e3``; the body z axis is
 the thrust axis; ``q`` is the unit cable direction from the load to the quad, so
 ``p_q = p_l + l q``. Inputs: thrust ``f`` [N] along body z and moment ``tau`` [N m] (body).
 

@@ -43,8 +43,9 @@ from longline.base import vec as v
 from longline.base.jit import njit
 from longline.base.rng import RngState, rng_init, rng_normal3
 from longline.base.vec import Quat, Vec3
+from companion.cable_state import cable_state
+from sitl_plant.payload import M_MIN_KG, detached  # a load of mass 0 is detached (full release)
 
-M_MIN_KG = 1e-9  # a released load is kept as a (near) massless cable end
 M_DRAG_KG = 1e-6  # below this load mass the load has no drag (it would be stiff)
 
 # rotor layout (PX4 quad X): 1 front-right, 2 rear-left, 3 front-left, 4 rear-right;
@@ -276,7 +277,10 @@ def _ground_clamp(k, lg, qg, c):
 
 @njit
 def _cable_events(k, taut, lg, qg, m_l, dt_s, c):
-    """Slack → taut impulse and the projection of a taut cable (linear momentum conserved)."""
+    """Slack → taut impulse and the projection of a taut cable (linear momentum conserved).
+    A detached load (full release, ``payload.detached``) has no cable: nothing happens."""
+    if detached(m_l):
+        return k, 0.0, lg, qg
     d = v.sub(k.p_q, k.p_l)
     n = v.norm(d)
     if n < c.l and taut < 0.5:
@@ -326,6 +330,8 @@ def real_step(s, f_cmd_n, tau_cmd_n_m, m_l, dt_s, c):
     wind = wind_at(s, c)
     k = kin_of(s)
     taut, lg, qg = s.taut, s.load_on_ground, s.quad_on_ground
+    if detached(m_l):  # full release: the load falls on its own and rests where it lands
+        taut = 0.0
     # contact and cable modes for this step
     if qg > 0.5:
         a_q0, a_l0 = _free_accels(k, f, m_l, wind, lg, 0.0, c)
@@ -415,13 +421,9 @@ def real_reading(s, m_l, c):
 def measurement_of(r):
     """``(p_l, v_l, q, w_c, quat)`` as the companion uses them, from (possibly noisy) readings:
     ``q = (p_q - p_l)/|p_q - p_l|``, ``w_c = q × (v_q - v_l)/|p_q - p_l|`` — the paper model's
-    definitions (``p_q = p_l + l q``, ``q̇ = ω_c × q``, ``ω_c ⊥ q``) with |d| in place of l."""
-    d = v.sub(r.p_q, r.p_l)
-    n = v.norm(d)
-    if n < 1e-9:
-        return r.p_l, r.v_l, (0.0, 0.0, 1.0), ZERO3, r.quat
-    q = v.scale(1.0 / n, d)
-    w_c = v.scale(1.0 / n, v.cross(q, v.sub(r.v_q, r.v_l)))
+    definitions (``p_q = p_l + l q``, ``q̇ = ω_c × q``, ``ω_c ⊥ q``) with |d| in place of l: the one
+    cable-state rule of the companion too (``companion.cable_state``)."""
+    _ok, q, w_c = cable_state(r.p_l, r.v_l, r.p_q, r.v_q)  # q = e3, w_c = 0 if the bodies coincide
     return r.p_l, r.v_l, q, w_c, r.quat
 
 

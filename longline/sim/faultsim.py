@@ -31,13 +31,15 @@ def fly(mission_path: Path, spec: ProxySpec, max_time_s: float | None = None, ev
     """Fly ``mission_path`` through ``spec``; the outcome and its figures (``events=False``: without
     the mission's mass events)."""
     from companion.controller import companion_init, companion_step
+    from companion.safety import is_within_envelope
     from longline.sim import kernel as K
     from longline.base import vec as v
-    from longline.base.filters import deriv3_init, deriv3_step
+    from longline.base.filters import deriv3_init
     from longline.sim.run import build
     from mission.schema import load_mission
-    from sitl_plant.attitude import attitude_control
     from sitl_plant.dynamics import rk4_step
+    from sitl_plant.offboard import offboard_tick
+    from sitl_plant.payload import apply_mass_change
 
     m = load_mission(mission_path)
     su = build(m)
@@ -89,12 +91,11 @@ def fly(mission_path: Path, spec: ProxySpec, max_time_s: float | None = None, ev
             x = t if ev.at_time_s is not None else along
             if not fired[i] and x >= (ev.at_time_s if ev.at_time_s is not None else ev.at_load_along_m):
                 fired[i] = True
-                m_l += ev.mass_change_kg
-        r = v.quat_to_mat(s.quat)
-        rate_ff = deriv3_step(rate_ff, applied.w_qd, dt, ac.rate_ff_tau_s)
-        att = attitude_control(r, s.w_q, v.quat_to_mat(applied.quat_d), applied.w_qd, rate_ff.d, ac)
-        s = rk4_step(s, applied.thrust_n, att.tau, m_l, dt, pc)
-        if max_psi > 0.5 or max_err > m.sim.stable_max_load_err_m or not math.isfinite(s.p_l[2]):
+                m_l = apply_mass_change(m_l, ev.mass_change_kg)
+        rate_ff, att, f = offboard_tick(rate_ff, v.quat_to_mat(s.quat), s.w_q, v.quat_to_mat(applied.quat_d),
+                                        applied.w_qd, applied.thrust_n, dt, ac)
+        s = rk4_step(s, f, att.tau, m_l, dt, pc)
+        if not is_within_envelope(max_psi, max_err, m.sim.stable_max_load_err_m) or not math.isfinite(s.p_l[2]):
             status = "diverged"
             break
         if m.phases == "full" and in8 > hold_steps:

@@ -16,7 +16,7 @@ def load_plant_config(path: Path | None, load_mass_kg: float | None = None,
 
     Raises ``ValueError`` naming the offending field.
     """
-    from mission.schema import MissionError, _format, read_mapping
+    from mission.schema import MissionError, format_errors, read_mapping
 
     data: dict = {}
     if path is not None:
@@ -31,4 +31,4 @@ def load_plant_config(path: Path | None, load_mass_kg: float | None = None,
     try:
         return PlantConfig.model_validate(data)
     except ValidationError as e:
-        raise ValueError(f"{path or 'plant config'}: invalid\n{_format(e)}") from None
+        raise ValueError(f"{path or 'plant config'}: invalid\n{format_errors(e)}") from None
