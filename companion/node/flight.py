@@ -29,60 +29,39 @@ from __future__ import annotations
 import math
 import queue
 import signal
+import sys
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-import numpy as np
-
 from companion import ground_ops
 from companion.controller import Measurement, companion_init, companion_step
+from companion.node import request as rq
+from companion.node.ardupilot_flight import ArduPilotFlight
 from companion.node.mavlink_link import M, MavlinkLink
+from companion.node.lifecycle import BootWatch, OverrunMonitor, PlacementError, place_mission
+from companion.node.measure import LoadMeasurement
+from companion.node.mission_download import DEFERRED, AutopilotMission
 from companion.node.profiles import PROFILES, Profile, land_custom_mode, mode_name
-from longline.sim import kernel as K
+from companion.node.record import FlightRecorder, companion_row
+from companion.node.request import (BUSY, MIN_FLYABLE_LOAD_KG, START_TOLERANCE_M, Request,  # noqa: F401
+                                    RequestError, mission_for_mavlink)  # (re-exported: companion.node.main)
+from companion.node.vehicle import LinkSetup, vehicle_text
+from companion.safety import is_within_envelope
 from longline.base import vec as v
+from longline.records.columns import C_EP, C_PSIQ, INDEX
+from mission.compile import ControlSetup, control_setup
 from mission.schema import Mission
 
 HEARTBEAT_LOSS_S = 3.0
-START_TOLERANCE_M = 0.5
-#: the paper's law with Table 3 gains and our derivative filters loses the cable loop below
-#: ~0.045 kg (measured: docs/control.md); releases must leave at least this much
-MIN_FLYABLE_LOAD_KG = 0.05
-LANDING_TIMEOUT_S = 60.0  # vehicle time from the land command to the disarm  # the load must rest this close (horizontally) to the mission's start
+LANDING_TIMEOUT_S = 60.0  # vehicle time from the land command to the disarm
 #: log columns published in every telemetry/state sample (None until flying)
 STATE_FIELDS = ("t_s", "load_x_m", "load_y_m", "load_z_m", "load_vx_m_s", "load_vy_m_s", "load_vz_m_s",
                 "quad_x_m", "quad_y_m", "quad_z_m", "ref_x_m", "ref_y_m", "ref_z_m", "q_x", "q_y", "q_z",
                 "qd_x", "qd_y", "qd_z", "mass_est_kg", "mass_true_kg", "thrust_n", "psi_q", "psi_r",
-                "load_pos_err_m")
+                "load_pos_err_m", "tension_n", "cable_taut")
 ACK_HOLD_S = 0.2
 ABORT_HOLD_S = 2.0
-BUSY = "vehicle-busy"  # the phase of an armed vehicle this process is not flying
-
-
-class RequestError(ValueError):
-    """A command or mission the companion refuses; the message says why."""
-
-
-@dataclass
-class Request:
-    kind: str  # "mission" | "cmd"
-    payload: Any
-    done: Any = field(default_factory=lambda: queue.Queue(maxsize=1))  # receives (ok, message)
-
-
-def mission_for_mavlink(m: Mission) -> None:
-    """Refuse what a MAVLink flight cannot do (raises ``RequestError`` naming the field)."""
-    left = m.vehicle.load_mass_kg
-    for i, ev in enumerate(m.events):
-        if ev.mass_change_kg >= 0.0:
-            raise RequestError(f"events.{i}.mass_change_kg: only releases (negative changes) can be "
-                               "flown over MAVLink (MAV_CMD_DO_GRIPPER)")
-        left += ev.mass_change_kg
-    if left < MIN_FLYABLE_LOAD_KG:
-        raise RequestError(f"events: the releases leave {left:.3f} kg of the vehicle.load_mass_kg "
-                           f"{m.vehicle.load_mass_kg} kg, below the flyable minimum {MIN_FLYABLE_LOAD_KG} kg "
-                           "(docs/control.md)")
 
 
 class Companion:
@@ -90,7 +69,7 @@ class Companion:
                  rate_hz: float | None = None, out_dir: Path | None = None,
                  bus: Any = None, exit_when_done: bool = False,
                  log: Callable[[str], None] | None = None, load_rate_hz: float | None = None,
-                 load_key: str | None = None):
+                 load_key: str | None = None, set_params: bool = False):
         self.link = link
         self.vehicle = vehicle
         self.load_rate_hz = load_rate_hz
@@ -104,24 +83,30 @@ class Companion:
         self.requests: queue.Queue[Request] = queue.Queue()
         self.phase = "connecting"
         self.mission: Mission | None = None
-        self.setup = None  # longline.sim.run.Setup of the mission (the compiled law's constants)
+        self.setup: ControlSetup | None = None  # the mission's compiled law (mission.compile)
         self.max_thrust_n: float | None = None
         self.cst = None
         self.t0_us: int | None = None
         self.t_ctrl_us = -1
-        self.rows: list[list[float]] = []
+        # --out: one folder per flight and OUT/flights.csv; OUT itself for a one-flight process
+        self.record = FlightRecorder(out_dir, on_error=lambda text: self.event("error", text),
+                                     per_flight=not exit_when_done)
+        self.uploaded: Mission | None = None  # the mission as uploaded (self.mission: as placed)
+        self.reason = ""  # why the flight in progress ended as it did (summary.json "reason")
+        self._overrun: OverrunMonitor | None = None  # the flight's lost periods (lifecycle)
+        self._boot = BootWatch()  # the autopilot's clock going back: it rebooted
+        self._lost_phase = ""  # the phase when the heartbeat was lost
         self.fired: list[bool] = []
         self.in8_since_us: int | None = None
         self.location = 0
         self.status = "idle"
-        self.result: dict | None = None
         self.landing_cmd_sent = False
         self.abort_land_at: float | None = None
         self._stop = False
         self.autostart = False  # start the mission as soon as the autopilot is ready
         self._landing_since_us: int | None = None
-        self._report_t = -1
-        self._est = None
+        self._meas = LoadMeasurement()  # the law's measurement from the link's reports
+        self.link_setup = LinkSetup(link, self.profile, self.event)
         self.load_samples: queue.Queue = queue.Queue()  # Zenoh load source -> control loop
         self._last_sp = None
         self._last_hb_sent = 0.0
@@ -133,7 +118,20 @@ class Companion:
         self.ctrl_periods = 0
         self._busy_seen: tuple | None = None  # vehicle-busy: the vehicle state last reported
         self._busy_landing = False  # landing (or abort) commanded for a vehicle found busy
-        self._journal = None  # companion.node.journal.CsvJournal of the flight in progress
+        #: the ardupilot profile's hooks (docs/ardupilot.md); None on the other profiles
+        self.ap = ArduPilotFlight(self, set_params) if profile == "ardupilot" else None
+        #: the autopilot's mission: download, progress, route releases, geofence (mission_download)
+        self.apm = AutopilotMission(self)
+
+    @property
+    def rows(self) -> list[list[float]]:
+        """Log rows of the flight in progress (or the last one)."""
+        return self.record.rows
+
+    @property
+    def result(self) -> dict | None:
+        """``summary.json`` of the latest flight (None before one ended)."""
+        return self.record.result
 
     # ---------------------------------------------------------------- requests (any thread)
     def submit(self, kind: str, payload: Any, timeout: float = 5.0) -> tuple[bool, str]:
@@ -153,92 +151,67 @@ class Companion:
                 return
             try:
                 msg = self._apply(r)
-                r.done.put((True, msg))
+                if msg is not DEFERRED:  # (a mission download answers when it ends)
+                    r.done.put((True, msg))
             except RequestError as e:
                 r.done.put((False, str(e)))
             except Exception as e:  # noqa: BLE001 - a request must never stop the flight
                 r.done.put((False, f"internal error: {type(e).__name__}: {e}"))
 
     def _apply(self, r: Request) -> str:
+        """Serve one request: the checks of ``companion.node.request`` refuse (nothing changed),
+        then the loop acts."""
+        view = self.link.view
         if r.kind == "mission":
-            if self.phase in ("starting", "flying", "landing"):
-                raise RequestError(f"mission refused: the vehicle is {self.phase}; a mission cannot be "
-                                   "replaced in flight")
             m = r.payload
-            mission_for_mavlink(m)
-            from longline.sim.run import build
-
-            self.setup = build(m)
-            self.mission = m
+            rq.check_mission(self.phase, m)
+            self.setup = control_setup(m)
+            self.mission = self.uploaded = m
             note = " (kept: start is refused until the busy vehicle is disarmed)" if self.phase == BUSY else ""
             self.event("mission", f"mission {m.name!r} accepted{note}")
             return f"mission {m.name!r} accepted{note}"
         cmd, args = r.payload
         if cmd == "status":
             return self.status_text()
+        if cmd == "start" and self.apm.wanted(args):
+            if self.phase != "idle" or view.armed:
+                raise RequestError(f"start refused: the vehicle is {self.phase}"
+                                   + (" and armed" if view.armed else ""))
+            return self.apm.start_download(r, "start command")
         if cmd == "start":
-            if self.phase == BUSY or (self.phase == "idle" and self.link.view.armed):
-                raise RequestError(f"start refused: the vehicle is already armed ({self.vehicle_text()}) in a "
-                                   "flight this companion did not start; land it (land) and let it disarm first")
-            if self.mission is None:
-                raise RequestError("start refused: no mission uploaded")
-            if self.phase == "connecting":
-                raise RequestError("start refused: autopilot not connected")
-            if self.phase == "link-lost":
-                raise RequestError("start refused: autopilot link lost")
-            if self.phase != "idle":
-                raise RequestError(f"start refused: already {self.phase}")
-            if not self.link.view.sensors_ok:
-                raise RequestError("start refused: autopilot not healthy (pre-arm check)")
-            if self.max_thrust_n is None:
-                raise RequestError(f"start refused: {self.profile.thrust_param} not read yet")
-            p_l = self.link.view.p_l
-            st = self.mission.start
-            if p_l is None:
-                raise RequestError("start refused: no load position from the autopilot yet")
-            off = math.hypot(p_l[0] - st.x_m, p_l[1] - st.y_m)
-            if off > START_TOLERANCE_M:
-                raise RequestError(f"start refused: the load is {off:.2f} m from the mission's start point "
-                                   f"({st.x_m:g}, {st.y_m:g}); upload a mission that starts where it is")
-            if not self.params_verified():
-                raise RequestError("start refused: required autopilot parameters not verified "
-                                   f"({', '.join(n for n, _, _ in self.profile.required_params)})")
+            self._place_for_start()
+            rq.check_start(self.phase, view, self.vehicle_text(), self.mission, self.max_thrust_n,
+                           self.profile.thrust_param, self.params_verified(),
+                           tuple(n for n, _, _ in self.profile.required_params))
+            if self.ap is not None:
+                self.ap.check_start()
             self._begin_start()
             return "start accepted"
         if cmd == "release-load":
-            if self.phase != "flying":
-                raise RequestError(f"release-load refused: the vehicle is {self.phase}, not flying")
-            amount = args.get("amount_kg")
-            if amount is None:
-                raise RequestError("release-load refused: give amount_kg (the mass to drop)")
-            if isinstance(amount, bool) or not isinstance(amount, (int, float)) or not (
-                    math.isfinite(amount) and amount > 0):
-                raise RequestError("release-load refused: amount_kg must be a positive number")
-            left = self.cst.m_hat - float(amount) if self.cst is not None else math.nan
-            if not left >= MIN_FLYABLE_LOAD_KG:
-                raise RequestError(f"release-load refused: would leave about {left:.3f} kg (estimate), below "
-                                   f"the flyable minimum {MIN_FLYABLE_LOAD_KG} kg (docs/control.md)")
-            self._release(float(amount), "command")
+            amount = rq.check_release(self.phase, args, self.cst.m_hat if self.cst is not None else None,
+                                      self.mission, self.fired)  # 0.0: a full release
+            self._release(amount, "command")
+            self.record.mark_release(None)
             return "release-load accepted"
         if cmd == "abort" and self.phase == BUSY:
             return self._busy_abort()
         if cmd == "land" and self.phase == BUSY:
-            if self.link.view.landed_state == M.MAV_LANDED_STATE_ON_GROUND:
-                raise RequestError("land refused: the vehicle is armed on the ground; abort disarms it")
+            rq.check_busy_land(view.landed_state == M.MAV_LANDED_STATE_ON_GROUND)
             self._busy_landing = True
             self._land("land command for the vehicle found busy")
             return "land accepted"
         if cmd == "abort":
-            if self.phase not in ("starting", "flying"):
-                raise RequestError(f"abort refused: the vehicle is {self.phase}")
+            rq.check_abort(self.phase)
             self._abort("abort command")
             return "abort accepted: hold, then land"
         if cmd == "land":
-            if self.phase not in ("starting", "flying", "landing"):
-                raise RequestError(f"land refused: the vehicle is {self.phase}")
+            rq.check_land(self.phase)
+            if self.status == "flying":  # before the mission's end: summary.json says so
+                self.status = "landed-early"
+                self.reason = f"land command in location {self.location}"
             self._land("land command")
             return "land accepted"
-        raise RequestError(f"unknown command {cmd!r}: use start, release-load, abort, land, status")
+        raise rq.unknown_command(cmd)
 
     def status_text(self) -> str:
         return (f"phase={self.phase} mission={self.mission.name if self.mission else None} "
@@ -247,15 +220,7 @@ class Companion:
 
     def vehicle_text(self) -> str:
         """The vehicle as its autopilot reports it: armed, mode, system status, landed state."""
-        view = self.link.view
-        st = M.enums["MAV_STATE"].get(view.system_status)
-        ls = M.enums["MAV_LANDED_STATE"].get(view.landed_state)
-        failsafe = view.system_status in (M.MAV_STATE_CRITICAL, M.MAV_STATE_EMERGENCY,
-                                          M.MAV_STATE_FLIGHT_TERMINATION)
-        return (f"{'armed' if view.armed else 'disarmed'}, mode {mode_name(self.profile, view.custom_mode)}, "
-                f"system status {st.name.removeprefix('MAV_STATE_') if st else view.system_status}"
-                f"{' (failsafe)' if failsafe else ''}, landed state "
-                f"{ls.name.removeprefix('MAV_LANDED_STATE_') if ls else view.landed_state}")
+        return vehicle_text(self.link.view, self.profile)
 
     # ---------------------------------------------------------------- events / telemetry
     def event(self, kind: str, text: str) -> None:
@@ -277,12 +242,19 @@ class Companion:
         self._offboard_ack = False
         self.cst = None
         self.t0_us = None
-        self.rows = []
+        # nothing of an earlier flight (or of an earlier boot of the autopilot) is carried over
+        self.t_ctrl_us = -1
+        self._meas = LoadMeasurement()
+        self._overrun = None
+        self.reason = ""
+        self.location = 0
+        self.record.clear(self.mission)
         self.fired = [False] * len(self.mission.events)
         self.in8_since_us = None
         self.landing_cmd_sent = False
         self.abort_land_at = None
         self.status = "flying"
+        self.apm.begin_flight(self.mission)
         self.event("phase", "starting: streaming setpoints, arming")
 
     def _land(self, why: str) -> None:
@@ -300,13 +272,17 @@ class Companion:
         self.phase = "landing"
         self._landing_since_us = self._stamp_us()
         self.status = "diverged" if self.status == "diverged" else "aborted"
+        self.reason = self.reason or why
         self.abort_land_at = time.monotonic() + ABORT_HOLD_S
         self.event("phase", f"{why}: hold, then land")
 
     def _release(self, amount_kg: float, why: str) -> None:
+        if self.ap is not None and amount_kg and self.ap.release(amount_kg):
+            self.event("release", f"release {amount_kg:.3f} kg: SIM_SLUP_WEIGHT lowered by PARAM_SET ({why})")
+            return
         self.link.command(M.MAV_CMD_DO_GRIPPER, 1, M.GRIPPER_ACTION_RELEASE, amount_kg)
         self.event("release", f"release-load {amount_kg:.3f} kg ({why})" if amount_kg else
-                   f"release-load (configured amount) ({why})")
+                   f"release-load: gripper open, the whole load ({why})")
 
     def _busy_key(self) -> tuple:
         view = self.link.view
@@ -362,8 +338,9 @@ class Companion:
     # ---------------------------------------------------------------- the loop
     def step(self, timeout: float = 0.01) -> None:
         """One pass of the loop: receive (waiting up to ``timeout`` s), serve requests, tick."""
-        self.link.poll(timeout)
+        self.apm.feed(self.link.poll(timeout))
         self._serve_requests()
+        self.apm.tick()
         self._tick()
 
     def run(self) -> dict | None:
@@ -401,6 +378,7 @@ class Companion:
         if hb_age > HEARTBEAT_LOSS_S:
             if not self._link_lost:
                 self._link_lost = True
+                self._lost_phase = self.phase
                 self.phase = "link-lost"
                 self.event("error", f"autopilot heartbeat lost for {hb_age:.1f} s: not commanding")
             return
@@ -408,31 +386,52 @@ class Companion:
             self._link_lost = False
             self.event("link", f"autopilot heartbeat back: vehicle {'armed' if view.armed else 'disarmed'}, "
                                f"mode {mode_name(self.profile, view.custom_mode)}; not resuming the mission")
-            if not view.armed:
+            if not view.armed and self._lost_phase in ("starting", "flying", "landing"):
+                if self._lost_phase != "landing" and self.status == "flying":
+                    self.status, self.reason = "link-lost", "autopilot heartbeat lost in flight"
+                self._complete()  # the flight's record is written; idle for the next one
+                if self.phase == "done":
+                    return
+            elif not view.armed:
                 self.phase = "idle"
             elif self.landing_cmd_sent or self.abort_land_at is not None:
                 self.phase = "landing"  # its own land (or hold, then land) is under way
             else:
                 if self.status == "flying":
-                    self.status = "link-lost"
+                    self.status, self.reason = "link-lost", "autopilot heartbeat lost in flight"
                 self._enter_busy("back after the lost link")
+                if self.rows and self.record.result is None:  # the flight ended here: its record now
+                    self.record.finish(self.status, time.perf_counter() - self._wall0, self._record_extra())
+        why = self._boot_check()
+        if why is not None:
+            self._vehicle_rebooted(why)
+            return
         if self.phase == "idle" and view.armed:
             self._enter_busy("armed while idle")
         if self.phase == BUSY:
             self._busy_tick()
         if self.phase == "idle":
-            self._check_link_setup(now)
+            self.link_setup.check(now)
+            if self.ap is not None:
+                self.ap.idle_tick(now)
+                if self.ap.refused is not None and self.autostart:
+                    self.autostart = False
+                    self.status = "refused"
+                    if self.exit_when_done:
+                        self.phase = "done"
+                        return
         if self.max_thrust_n is None and self.profile.thrust_param in view.params and self.setup is not None:
             self._thrust_scale()
         if self.phase != BUSY:  # never change the parameters of a vehicle in someone else's flight
-            self._required_params()
+            self.link_setup.set_required()
         if (self.autostart and self.phase == "idle" and self.mission is not None and view.sensors_ok
-                and self.max_thrust_n is not None and self.params_verified()):
+                and self.max_thrust_n is not None and self.params_verified()
+                and (self.ap is None or self.ap.ready())):
             self.autostart = False
             self._begin_start()
         while not self.load_samples.empty():
             self.link.external_load(*self.load_samples.get_nowait())
-        if self.phase in ("starting", "flying"):
+        if self.phase in ("starting", "calibrating", "flying"):
             self._control()
         if self.phase == "landing":
             if self.abort_land_at is not None and now >= self.abort_land_at and not self.landing_cmd_sent:
@@ -453,55 +452,15 @@ class Companion:
     def _connected(self) -> None:
         self.phase = "idle"
         rate = self.rate_hz or (self.mission.companion.rate_hz if self.mission else 250.0)
-        for mid in (M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED):
-            self.link.set_interval(mid, rate)
-        if self.link.load_source == "odometry":
-            load_rate = self.load_rate_hz or rate
-            self.link.set_interval(M.MAVLINK_MSG_ID_ODOMETRY, load_rate)
-            self.link.trigger_on_position = load_rate < 0.99 * rate
-        self.link.set_interval(M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT, 50.0)
-        self._streams_wanted = [(mid, rate) for mid in (M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
-                                                        M.MAVLINK_MSG_ID_LOCAL_POSITION_NED)]
-        if self.link.load_source == "odometry":
-            self._streams_wanted.append((M.MAVLINK_MSG_ID_ODOMETRY, load_rate))
-        self._setup_checked = time.monotonic()
-        self.link.request_param(self.profile.thrust_param)
-        for name, _, _ in self.profile.required_params:
-            self.link.request_param(name)
+        self.link_setup.connected(rate, self.load_rate_hz, time.monotonic())
+        if self.ap is not None:
+            self.ap.connected(rate)
         self.event("link", f"autopilot connected on {self.link.url}")
         if self.link.view.armed:
             self._enter_busy("found armed at start-up")
 
-    def _check_link_setup(self, now: float) -> None:
-        """A lossy link may lose a SET_MESSAGE_INTERVAL (an ack does not say which stream it
-        answers) or a PARAM_VALUE: once a second while idle, ask again for a stream whose stamps
-        step slower than asked (only seen while the vehicle's clock runs) and for a parameter not
-        read yet (docs/faults.md)."""
-        if now - getattr(self, "_setup_checked", now) < 1.0:
-            return
-        self._setup_checked = now
-        for mid, rate in getattr(self, "_streams_wanted", ()):
-            step = self.link.stream_step_us.get(mid)
-            if step is not None and step > 1.5e6 / rate:
-                self.link.set_interval(mid, rate)
-        for name in (self.profile.thrust_param, *(n for n, _, _ in self.profile.required_params)):
-            if name not in self.link.view.params:
-                self.link.request_param(name)
-
-    def _required_params(self) -> None:
-        """Set and verify the profile's required parameter bits (ArduPilot: GUID_OPTIONS bit 3)."""
-        for name, bits, mask in self.profile.required_params:
-            have = self.link.view.params.get(name)
-            if have is None or (int(have) & mask) == bits:
-                continue
-            if not getattr(self, "_param_set_sent", False):
-                self._param_set_sent = True
-                self.link.set_param(name, float((int(have) & ~mask) | bits))
-                self.event("link", f"setting {name} to {(int(have) & ~mask) | bits} (thrust read as thrust)")
-
     def params_verified(self) -> bool:
-        return all(name in self.link.view.params and (int(self.link.view.params[name]) & mask) == bits
-                   for name, bits, mask in self.profile.required_params)
+        return self.link_setup.verified()
 
     def _thrust_scale(self) -> None:
         m = self.mission.companion.model
@@ -513,52 +472,10 @@ class Companion:
 
     # ---------------------------------------------------------------- control
     def _measure(self) -> Measurement | None:
-        """The measurement for the latest quad state. With a load source at the control rate the
-        load report is as fresh as the quad's; with a low-rate one (ArduPilot's payload at 10 Hz,
-        a Zenoh key, ODOMETRY asked for below the control rate) the cable is estimated between
-        reports: from the last report's cable direction and rate (against the quad state of the
-        same instant) the cable equation ω̇_c = q × u / (m_q l) (eq 12) is integrated forward
-        with u = f R e3 from the last thrust sent and the measured attitude, and the load is put
-        a cable length below the current quad (docs/companion.md)."""
-        view, link = self.link.view, self.link
-        if None in (view.p_l, view.p_q, view.quat):
-            return None
-        if not link.trigger_on_position or abs(view.pos_t_us - view.load_t_us) <= 1000:
-            return self._cable(view.p_l, view.v_l, view.p_q, view.v_q, view.quat)
-        if self._report_t != view.load_t_us:
-            quad = link.quad_at(view.load_t_us)
-            if quad is None:
-                return None
-            rep = self._cable(view.p_l, view.v_l, quad[0], quad[1], view.quat)
-            if rep is None:
-                return None
-            self._report_t = view.load_t_us
-            self._est = (rep.q, rep.w_c, view.load_t_us)
-        q, w, t_e = self._est
-        model = self.mission.companion.model
+        """The measurement for the latest quad state (``companion.node.measure``)."""
         f = self._last_sp.thrust_n if self._last_sp is not None else 0.0
-        b3 = v.mat_col(v.quat_to_mat(view.quat), 2)
-        k = 1.0 / (model.quad_mass_kg * model.cable_length_m)
-        while t_e < view.pos_t_us:  # ≤ 1 ms Euler steps of eqs (1) and (12)
-            h = min(1000, view.pos_t_us - t_e) / 1e6
-            w = v.proj_perp(q, v.axpy(h * k * f, v.cross(q, b3), w))
-            q = v.normalize(v.axpy(h, v.cross(w, q), q))
-            t_e += int(h * 1e6)
-        self._est = (q, w, t_e)
-        length = model.cable_length_m
-        p_l = v.axpy(-length, q, view.p_q)
-        v_l = v.axpy(-length, v.cross(w, q), view.v_q)
-        return Measurement(p_l, v_l, q, w, view.quat, view.p_q, view.v_q)
-
-    @staticmethod
-    def _cable(p_l, v_l, p_q, v_q, quat) -> Measurement | None:
-        d = v.sub(p_q, p_l)
-        n = v.norm(d)
-        if n < 1e-6:
-            return None
-        q = v.scale(1.0 / n, d)
-        qdot = v.proj_perp(q, v.scale(1.0 / n, v.sub(v_q, v_l)))
-        return Measurement(p_l, v_l, q, v.cross(q, qdot), quat, p_q, v_q)
+        meas = self._meas.measure(self.link, self.mission.companion.model, f)
+        return meas if self.ap is None else self.ap.measurement(meas, f)
 
     def _commands_pending(self) -> bool:
         now = time.monotonic()
@@ -568,9 +485,12 @@ class Companion:
         link, view = self.link, self.link.view
         if not link.new_load or self._commands_pending():
             return
+        if self.phase == "calibrating":
+            self._calibrate()
+            return
         t_us = view.pos_t_us if link.trigger_on_position else view.load_t_us
         su = self.setup
-        period_us = su.dt_s * su.ratio * 1e6
+        period_us = su.control_dt_s * 1e6
         if self.t_ctrl_us >= 0 and t_us - self.t_ctrl_us < 0.9 * period_us:
             link.new_load = False
             return
@@ -578,7 +498,7 @@ class Companion:
         if meas is None:
             return
         link.new_load = False
-        dt_c = su.dt_s * su.ratio
+        dt_c = su.control_dt_s
         if self.phase == "starting":
             self._starting_step(meas, t_us, dt_c)
             return
@@ -586,12 +506,18 @@ class Companion:
         if self.cst is None:
             self.t0_us = t_us
             self.cst = companion_init(meas, su.m_hat0, su.cc)
-            self._open_journal()
-            self.event("phase", f"flying: offboard engaged, mission clock started (vehicle t = {t_us / 1e6:.6f} s)")
+            self.record.open(self.mission, su.control_dt_s)
+            self._overrun = OverrunMonitor(dt_c)
+            self._overrun.start(t_us, time.monotonic())
+            self.event("phase", f"flying: offboard engaged, mission clock started (vehicle t = {t_us / 1e6:.6f} s)"
+                       + (f"; flight folder {self.record.out_dir}" if self.record.per_flight else ""))
         else:
             self.ctrl_periods += 1
             if dt > 1.5 * dt_c:
                 self.deadline_misses += int(round(dt / dt_c)) - 1  # periods lost
+            warning = self._overrun.step(dt, t_us, time.monotonic())
+            if warning is not None:
+                self._warn_overrun(warning)
         self.t_ctrl_us = t_us
         self.cst, sp, dg = companion_step(self.cst, meas, dt, su.cc)
         self._send(t_us, sp)
@@ -608,6 +534,8 @@ class Companion:
         self.t_ctrl_us = t_us
         self._send(t_us, sp)
         pend = self.link.pending
+        if not view.armed and self.ap is not None and not self.ap.before_arming():
+            return  # ArduPilot arms in the mode it flies: GUIDED_NOGPS first
         if not view.armed:
             pc = pend.get(M.MAV_CMD_COMPONENT_ARM_DISARM)
             stale = pc is not None and pc.result == M.MAV_RESULT_ACCEPTED and time.monotonic() - pc.sent_wall > 1.5
@@ -619,7 +547,24 @@ class Companion:
         pc = pend.get(M.MAV_CMD_DO_SET_MODE)
         if pc is None or (pc.result is not None and pc.result != M.MAV_RESULT_ACCEPTED):
             self.link.command(M.MAV_CMD_DO_SET_MODE, 1 | 128, *self.profile.offboard_mode)
+        elif pc.result == M.MAV_RESULT_ACCEPTED and self.ap is not None:
+            self.phase = "calibrating"  # the thrust scale from a hover of the quad alone, then t = 0
+            self.ap.start_calibration(self.max_thrust_n)
         elif pc.result == M.MAV_RESULT_ACCEPTED:
+            self.phase = "flying"  # the next state is the flight's t = 0
+
+    def _calibrate(self) -> None:
+        """ArduPilot: the hover of the quad alone that gives the thrust scale; then t = 0."""
+        r = self.ap.calibration_step()
+        if r is None:
+            return
+        t_us, quat_d, thr01 = r
+        self.t_ctrl_us = t_us
+        self.link.send_setpoint(t_us // 1000, quat_d, (0.0, 0.0, 0.0), thr01, ignore_rates=True)
+        t_max = self.ap.calibrated()
+        if t_max is not None:
+            self.max_thrust_n = t_max
+            self._last_sp = None
             self.phase = "flying"  # the next state is the flight's t = 0
 
     def _keepalive(self) -> None:
@@ -638,16 +583,19 @@ class Companion:
         """Abort (hold, then land) when the flight leaves the envelope `summarize` calls stable."""
         row = self.rows[-1]
         lim = self.mission.sim.stable_max_load_err_m
-        if self.phase == "flying" and (row[K.C_EP] > lim or row[K.C_PSIQ] > 0.5):
+        if self.phase == "flying" and not is_within_envelope(row[C_PSIQ], row[C_EP], lim):
             self.status = "diverged"
-            self.event("error", f"load position error {row[K.C_EP]:.2f} m / psi_q {row[K.C_PSIQ]:.2f} out of "
+            self.reason = (f"safety: load position error {row[C_EP]:.2f} m / psi_q {row[C_PSIQ]:.2f} out of "
+                           "bounds")
+            self.event("error", f"load position error {row[C_EP]:.2f} m / psi_q {row[C_PSIQ]:.2f} out of "
                                 "bounds: aborting")
             self._abort("safety")
 
     def _send(self, t_us: int, sp: Any) -> None:
         self._last_sp = sp
+        self._sp_wall = time.monotonic()
         thrust01 = min(1.0, max(0.0, sp.thrust_n / self.max_thrust_n))
-        self.link.send_setpoint(t_us // 1000, sp.quat_d, sp.w_qd, thrust01)
+        self.link.send_setpoint(t_us // 1000, sp.quat_d, sp.w_qd, thrust01, ignore_rates=self.ap is not None)
 
     def _mission_logic(self, t_us: int, meas: Measurement, dg: Any) -> None:
         m, su = self.mission, self.setup
@@ -659,12 +607,20 @@ class Companion:
                 x = t_s if ev.at_time_s is not None else along
                 if x >= (ev.at_time_s if ev.at_time_s is not None else ev.at_load_along_m):
                     self.fired[i] = True
+                    self.record.mark_release(i)
                     self._release(-ev.mass_change_kg, f"mission event {i}")
         loc = dg.ref.loc
         if loc != self.location:
             self.event("location", f"location {self.location} -> {loc}")
             self.location = loc
-        if su.cc.ground.enabled and loc == ground_ops.OFF:
+        if self.ap is not None:
+            self.ap.on_location(loc)
+        self.apm.flight_step(self.cst.auto.leg, loc, meas.p_l)
+        if self.ap is not None and su.cc.ground.enabled and loc == ground_ops.QL:
+            # the quad is ~0.3 m over the ground, beside the payload it set down: ArduPilot lands it
+            self.status = "completed"
+            self._land("quad beside the payload it set down (location 13): ArduPilot LAND")
+        elif su.cc.ground.enabled and loc == ground_ops.OFF:
             # the ground operations landed the quad beside its load: motors off by a disarm
             self.status = "completed"
             self.link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0)
@@ -683,34 +639,33 @@ class Companion:
             self._land("transit complete")
         if t_s >= m.sim.max_duration_s and self.phase == "flying":
             self.status = "timeout"
+            self.reason = "max_duration_s reached"
             self._land("max_duration_s reached")
 
-    # ---------------------------------------------------------------- logging
+    # ---------------------------------------------------------------- the record
     def _log_row(self, t_us: int, meas: Measurement, sp: Any, dg: Any) -> None:
         view = self.link.view
-        row = [math.nan] * K.NCOL
-        C = K
-        row[C.C_T] = (t_us - self.t0_us) / 1e6
-        row[C.C_LOC] = dg.ref.loc
-        for col, x in ((C.C_PL, meas.p_l), (C.C_VL, meas.v_l), (C.C_PQ, view.p_q), (C.C_VQ, view.v_q),
-                       (C.C_REF, dg.ref.p), (C.C_VREF, dg.ref.v), (C.C_AREF, dg.ref.a), (C.C_Q, meas.q),
-                       (C.C_QD, dg.q_d), (C.C_ATT, meas.quat), (C.C_ATTD, sp.quat_d), (C.C_W, view.w_body),
-                       (C.C_WD, sp.w_qd)):
-            row[col:col + len(x)] = list(x)
-        r = v.quat_to_mat(meas.quat)
-        r_d = v.quat_to_mat(sp.quat_d)
-        row[C.C_ER:C.C_ER + 3] = list(v.vee_skew_part(v.mat_t_mul(r_d, r)))
-        dq = v.sub(meas.q, dg.q_d)
-        row[C.C_PSIQ] = 0.5 * v.dot(dq, dq)
-        row[C.C_PSIR] = 0.5 * v.mat_frob2(v.mat_sub(r, r_d))
-        row[C.C_F] = sp.thrust_n
-        row[C.C_MT] = view.load_mass_true_kg
-        row[C.C_MH] = dg.m_hat
-        row[C.C_TEN] = view.tension_n
-        row[C.C_EP] = v.norm(v.sub(meas.p_l, dg.ref.p))
-        self.rows.append(row)
-        if self._journal is not None:
-            self._journal.row(len(self.rows) - 1, row)
+        m_true = view.load_mass_true_kg if self.ap is None else self.ap.true_mass_kg()
+        tension = view.tension_n if self.ap is None else meas.tension_n
+        self.record.add(companion_row((t_us - self.t0_us) / 1e6, meas, sp, dg, view.p_q, view.v_q, view.w_body,
+                                      m_true, tension))
+
+    def _record_extra(self) -> dict[str, Any]:
+        extra = {"harness": "mavlink", "deadline_misses": self.deadline_misses,
+                 "control_periods": self.ctrl_periods, "reason": self.reason or None}
+        if self._overrun is not None:  # this flight's own counts (lifecycle.OverrunMonitor)
+            extra.update(self._overrun.figures())
+        if self.ap is not None:
+            extra.update(self.ap.summary_extra())
+        return extra
+
+    def _end_status(self) -> str:
+        status = self.status if self.status != "flying" else "completed"
+        if status == "completed" and self._overrun is not None and self._overrun.overran():
+            self.reason = self.reason or (f"{100 * self._overrun.late_fraction:.1f} % of the control periods "
+                                          "lost (limit 5 %)")
+            return "overran"
+        return status
 
     def _complete(self) -> None:
         if self._busy_landing:  # a vehicle found busy has landed: no flight of this process to sum up
@@ -718,70 +673,82 @@ class Companion:
             self.phase = "idle"
             self.event("phase", f"idle: the vehicle found busy has landed ({self.vehicle_text()})")
             return
-        self.result = self._summary()
-        self._write_outputs()
+        self.record.finish(self._end_status(), time.perf_counter() - self._wall0, self._record_extra())
         self.phase = "done" if self.exit_when_done else "idle"
-        self.event("phase", f"flight finished: {self.result.get('status') if self.result else None}")
-
-    def _summary(self) -> dict | None:
-        if not self.rows or self.mission is None:
-            return None
-        from longline.sim.run import SimResult, summarize
-
-        log = np.array(self.rows, dtype=float)
-        mt = log[:, K.C_MT]
-        changes = [k for k in range(len(mt) - 1) if math.isfinite(mt[k]) and math.isfinite(mt[k + 1])
-                   and mt[k + 1] != mt[k]]
-        r = SimResult(self.mission, log, self.status if self.status != "flying" else "completed",
-                      tuple(changes), time.perf_counter() - self._wall0)
-        s = summarize(r)
-        s["harness"] = "mavlink"
-        s["deadline_misses"] = self.deadline_misses
-        s["control_periods"] = self.ctrl_periods
-        self._log_array = log
-        self._sim_result = r
-        return s
+        if self.result is None:  # it ended before its t = 0: nothing flown, no record
+            self.event("phase", f"flight finished before its t = 0 ({self._end_status()}): no record")
+        else:
+            where = f" ({self.record.out_dir})" if self.record.out_dir is not None else ""
+            self.event("phase", f"flight finished: {self.result.get('status')}{where}")
 
     def _finish_outputs(self) -> None:
         """On exit: the flight in progress (or the last one, if it was not written yet)."""
-        if self.rows and (self.result is None or self.phase != "done" and self.phase != "idle"):
-            self.result = self._summary()
-            self._written = False
-        if not getattr(self, "_written", False):
-            self._write_outputs()
+        self.record.close(self.phase in ("starting", "flying", "landing", "link-lost"), self._end_status(),
+                          time.perf_counter() - self._wall0, self._record_extra())
 
-    def _open_journal(self) -> None:
-        """``out_dir/log.csv`` written as the flight goes (companion/node/journal.py): a killed
-        companion leaves its log up to the last flush (0.5 s)."""
-        if self._journal is not None:
-            self._journal.close()
-            self._journal = None
-        if self.out_dir is None:
-            return
-        from companion.node.journal import CsvJournal
+    # ---------------------------------------------------------------- many flights (lifecycle)
+    def _place_for_start(self) -> None:
+        """``start``: the uploaded mission placed where the load rests (``lifecycle.place_mission``:
+        translated when it rests over 0.5 m from the start, unless the mission is absolute)."""
+        p_l = self.link.view.p_l
+        if self.uploaded is None or p_l is None or self.phase != "idle":
+            return  # check_start says why not
+        try:
+            m, off = place_mission(self.uploaded, p_l)
+        except PlacementError as e:
+            raise RequestError(str(e)) from None
+        if m is not self.mission:
+            self.mission, self.setup = m, control_setup(m)
+        if off is not None:
+            lp = m.landing
+            self.event("mission", f"mission {m.name!r} placed where the load rests: translated by "
+                                  f"({off[0]:.2f}, {off[1]:.2f}) m, start ({m.start.x_m:.2f}, {m.start.y_m:.2f}), "
+                                  f"landing point ({lp.x_m:.2f}, {lp.y_m:.2f})")
 
-        every = max(1, int(round(1.0 / (self.setup.dt_s * self.setup.ratio) / self.mission.sim.log_rate_hz)))
-        self._journal = CsvJournal(self.out_dir / "log.csv", K.COLUMNS, every,
-                                   on_error=lambda text: self.event("error", text))
+    def _warn_overrun(self, text: str) -> None:
+        """Live: a Zenoh event of kind ``overrun`` and a line on stderr (rate-limited by the monitor)."""
+        print(f"[companion] WARNING {text}", file=sys.stderr, flush=True)
+        self.event("overrun", text)
 
-    def _write_outputs(self) -> None:
-        """``out_dir/log.csv``, ``summary.json``, ``plots.png`` of the latest flight."""
-        self._written = True
-        if self.out_dir is None or self.result is None:
-            return
-        import json
+    def _boot_check(self) -> str | None:
+        view = self.link.view
+        for name, t_us in (("attitude", view.att_t_us), ("position", view.pos_t_us), ("load", view.load_t_us)):
+            why = self._boot.seen(name, t_us)
+            if why is not None:
+                return why
+        return None
 
-        out = self.out_dir
-        out.mkdir(parents=True, exist_ok=True)
-        if self._journal is not None:
-            self._journal.close()
-            self._journal = None
-        from longline.sim.run import write_log_csv
-        from longline.records.plots import figure5
-
-        write_log_csv(self._sim_result, out / "log.csv", row_rate_hz=1.0 / (self.setup.dt_s * self.setup.ratio))
-        (out / "summary.json").write_text(json.dumps(self.result, indent=2) + "\n")
-        figure5([(self.mission.name, self._log_array)], out / "plots.png", title=f"{self.mission.name} (MAVLink)")
+    def _vehicle_rebooted(self, why: str) -> None:
+        """The autopilot's clock went back (a restarted plant, a rebooted autopilot): a new vehicle.
+        A flight in progress ends (``link-lost``, its record written); nothing of the old boot
+        is kept (stamps, streams asked for, parameters, the thrust scale, pending commands); the
+        companion connects again as at start-up: idle (or vehicle-busy if it is armed)."""
+        in_flight = self.phase in ("starting", "flying", "landing") and not self._busy_landing
+        self.event("vehicle", f"the autopilot rebooted: {why}; connecting to it as a new vehicle")
+        if in_flight:
+            if self.status in ("flying", "landed-early", "aborted", "completed", "timeout"):
+                self.status = "link-lost"
+            self.reason = f"the autopilot rebooted in flight ({why})"
+            self._complete()
+        view, link = self.link.view, self.link
+        view.att_t_us = view.pos_t_us = view.load_t_us = -1
+        view.p_l = view.v_l = view.p_q = view.v_q = view.quat = None
+        view.params.clear()
+        link.pending.clear()
+        link.quad_history.clear()
+        link.new_load = False
+        self.link_setup.param_set_sent = False
+        self.max_thrust_n = None
+        self.t_ctrl_us = -1
+        self._meas = LoadMeasurement()
+        self._last_sp = None
+        self.landing_cmd_sent = False
+        self.abort_land_at = None
+        self._landing_since_us = None
+        self._busy_landing = False
+        self._boot.clear()
+        if self.phase != "done":
+            self.phase = "connecting"
 
     def _publish_state(self, t: int) -> None:
         if self.bus is None:
@@ -794,9 +761,12 @@ class Companion:
         state = {"phase": self.phase, "armed": view.armed, "custom_mode": view.custom_mode,
                  "mode": mode_name(self.profile, view.custom_mode), "location": self.location,
                  "mission": self.mission.name if self.mission else None}
-        c = {n: i for i, n in enumerate(K.COLUMNS)}
         for key in STATE_FIELDS:
-            x = row[c[key]] if row is not None else math.nan
+            x = row[INDEX[key]] if row is not None else math.nan
             state[key] = x if math.isfinite(x) else None
+        if state.get("cable_taut") is None and state.get("tension_n") is not None:
+            state["cable_taut"] = 1.0 if state["tension_n"] > 0.0 else 0.0  # the companion's row has no taut flag
+        sp_wall = getattr(self, "_sp_wall", None)  # wall time since the last setpoint went to the autopilot
+        state["setpoint_age_ms"] = None if sp_wall is None else round(1000.0 * (time.monotonic() - sp_wall), 1)
         self.bus.publish_state(state, t)
 

@@ -1,6 +1,6 @@
 """``log.csv`` written while the flight goes, so that a ``kill -9`` loses at most ``flush_s``.
 
-The rows and their format are those of ``longline.sim.run.write_log_csv`` (decimated to
+The rows and their format are those of ``longline.records.logfile.write_log_csv`` (decimated to
 ``sim.log_rate_hz``: row ``k`` of the flight is written when ``k % every == 0``); the end of the
 flight rewrites the file whole, with the same content plus the last row. Rows are collected and
 handed to the OS every ``flush_s`` of wall time (the plant's tlog does the same) in one

@@ -18,16 +18,22 @@ def run_companion(mavlink_url: str, vehicle: str, profile: str, mission: Mission
                   out_dir: Path | None, exit_when_done: bool, zenoh_args: dict[str, Any] | None,
                   rate_hz: float | None = None, load_source: str = "odometry",
                   load_rate_hz: float | None = None, load_key: str | None = None,
-                  signing_key: bytes | None = None) -> dict | None:
+                  signing_key: bytes | None = None, set_params: bool = False) -> dict | None:
+    """``set_params``: the companion may set the ArduPilot parameters it needs (GUID_OPTIONS bit
+    3); also ``LONGLINE_SET_PARAMS=1``. An ArduPilot refusal (GUID_OPTIONS, no payload) raises
+    ``RequestError`` once the process has ended (exit 2 from the CLI)."""
     warm_up()
-    link = MavlinkLink(mavlink_url, load_source=load_source, signing_key=signing_key)
+    # ArduPilot's GCS failsafe counts heartbeats of MAV_GCS_SYSID (255) only (docs/ardupilot.md)
+    link = MavlinkLink(mavlink_url, load_source=load_source, signing_key=signing_key,
+                       source_system=255 if profile == "ardupilot" else 1)
     bus = None
     if zenoh_args is not None:
         from companion.node.bus import ZenohBus
 
         bus = ZenohBus(vehicle, **zenoh_args)
     comp = Companion(link, vehicle, profile, rate_hz=rate_hz, out_dir=out_dir, bus=bus,
-                     exit_when_done=exit_when_done, load_rate_hz=load_rate_hz, load_key=load_key)
+                     exit_when_done=exit_when_done, load_rate_hz=load_rate_hz, load_key=load_key,
+                     set_params=set_params)
     if bus is not None:
         bus.attach(comp)
     try:
@@ -35,7 +41,10 @@ def run_companion(mavlink_url: str, vehicle: str, profile: str, mission: Mission
             mission_for_mavlink(mission)
             comp.requests.put(_req("mission", mission))
         comp.autostart = autostart
-        return comp.run()
+        result = comp.run()
+        if comp.ap is not None and comp.ap.refused is not None and comp.status == "refused":
+            raise RequestError(comp.ap.refused)
+        return result
     finally:
         link.close()
         if link.verifier is not None:
@@ -46,30 +55,33 @@ def run_companion(mavlink_url: str, vehicle: str, profile: str, mission: Mission
 
 def warm_up() -> None:
     """Load (or compile) the control law before connecting, so that the first control step does
-    not stall the loop for seconds (which would look like a lost link)."""
-    from longline.sim.run import build
+    not stall the loop for seconds (which would look like a lost link). The law runs on the
+    measurement of the vehicle at rest on an example mission's start (``mission.compile``): no
+    plant, no simulator."""
+    import math
+
+    from companion.cable_state import cable_propagate_to
+    from companion.controller import companion_init, companion_step
+    from companion.node.measure import PROPAGATE_STEP_US, cable_measurement
+    from companion.node.record import companion_row
+    from longline.base import vec as v
+    from mission.compile import companion_const, start_measurement
     from mission.examples import EXAMPLES
     from mission.schema import load_mission
 
-    from companion.controller import companion_init, companion_step
-
-    su = build(load_mission(EXAMPLES / "paper-velocity.yaml"))
-    s = su.s0
-    from longline.sim.kernel import measure
-
-    meas = measure(s, su.pc)
-    companion_step(companion_init(meas, 0.0, su.cc), meas, 0.004, su.cc)
-    # the compiled helpers the flight's first log row and measurement call: compiling one on first
+    m = load_mission(EXAMPLES / "paper-velocity.yaml")
+    cc = companion_const(m)
+    meas = start_measurement(m, cc)
+    _, sp, dg = companion_step(companion_init(meas, 0.0, cc), meas, 0.004, cc)
+    # the compiled helpers the flight's first measurement and log row call: compiling one on first
     # use (mat_frob2 ~0.7 s) stalled the setpoint stream right after take-off (docs/faults.md)
-    from longline.base import vec as v
-
-    r = v.quat_to_mat(s.quat)
-    a, b = (0.1, 0.2, 0.9), (0.0, 0.0, 1.0)
-    v.vee_skew_part(v.mat_t_mul(r, r))
-    v.mat_frob2(v.mat_sub(r, r))
-    v.mat_col(r, 2)
-    v.normalize(v.axpy(0.5, v.cross(a, b), v.proj_perp(b, v.scale(2.0, v.sub(a, b)))))
-    v.dot(a, b) + v.norm(a)
+    companion_row(0.0, meas, sp, dg, meas.p_q, meas.v_q, meas.w_c, math.nan, math.nan)
+    cable_measurement(meas.p_l, meas.v_l, meas.p_q, meas.v_q, meas.quat)
+    # the estimate between low-rate load reports (companion.node.measure): eq (12) forward 2 ms
+    b3 = v.mat_col(v.quat_to_mat(meas.quat), 2)
+    q, w, _ = cable_propagate_to(meas.q, meas.w_c, 0, 2000, b3, sp.thrust_n, cc.load.m_q, cc.load.l,
+                                 PROPAGATE_STEP_US)
+    v.axpy(-cc.load.l, v.cross(w, q), meas.p_q)
 
 
 def _req(kind: str, payload: Any):

@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from longline.sim.kernel import COLUMNS  # noqa: E402
+from longline.records.columns import COLUMNS  # noqa: E402
 
 _C = {n: i for i, n in enumerate(COLUMNS)}
 
@@ -38,19 +38,71 @@ def _decimate(log: np.ndarray, max_points: int = 4000) -> np.ndarray:
     return log[::step]
 
 
-def figure5(runs: list[tuple[str, np.ndarray]], path: Path, title: str = "",
-            panels: tuple = PANELS) -> None:
-    """Draw the panels for each ``(label, log)`` and save a PNG."""
+#: why a panel can be empty (all NaN): the column is not known to that harness
+EMPTY_NOTES = {
+    "tau_y_n_m": "no moment logged: over MAVLink the companion sends attitude and thrust;\n"
+                 "the autopilot's attitude loop computes the moment and does not report it",
+    "mass_true_kg": "true mass unknown (the autopilot does not report it)",
+}
+#: a run that ended like this is a normal end (no mark, nothing added to the title)
+NORMAL_END = (None, "completed")
+
+
+def mass_events(log: np.ndarray) -> list[tuple[float, float]]:
+    """``(t_s, change_kg)`` at every step of the true load mass in ``log`` (NaN: unknown)."""
+    m = log[:, _C["mass_true_kg"]]
+    ok = np.isfinite(m)
+    if ok.sum() < 2:
+        return []
+    idx = np.nonzero(ok)[0]
+    d = np.diff(m[idx])
+    return [(float(log[idx[k + 1], _C["t_s"]]), float(d[k])) for k in np.nonzero(np.abs(d) > 1e-9)[0]]
+
+
+def _statuses(status, n: int) -> list:
+    if status is None or isinstance(status, str):
+        return [status] * n
+    st = list(status)
+    return st + [None] * (n - len(st))
+
+
+def build_figure5(runs: list[tuple[str, np.ndarray]], title: str = "", panels: tuple = PANELS,
+                  status=None):
+    """The panels for each ``(label, log)``: the figure (not saved). ``status``: how the run
+    ended (one string for all runs, or one per run; ``summary.json``'s ``status``): a run that
+    did not complete has its end marked on every panel and the title says so. Steps of the true
+    mass (mass events) are marked on every panel; an empty panel says why."""
+    from matplotlib.ticker import MaxNLocator
+
     rows = (len(panels) + 1) // 2
     fig, axes = plt.subplots(rows, 2, figsize=(12, 2.3 * rows), sharex=True, squeeze=False)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    ends = _statuses(status, len(runs))
     for ax, (name, col, ref, ylabel) in zip(axes.flat, panels):
+        has_data = False
         for i, (label, log) in enumerate(runs):
             d = _decimate(log) if col not in ("thrust_n", "tau_y_n_m", "psi_r") else log
             color = colors[i % len(colors)]
+            has_data |= bool(np.any(np.isfinite(d[:, _C[col]])))
             ax.plot(d[:, _C["t_s"]], d[:, _C[col]], lw=1.0, color=color, label=label)
             if ref is not None:
                 ax.plot(d[:, _C["t_s"]], d[:, _C[ref]], lw=0.8, ls="--", color=color, alpha=0.7)
+            for t_ev, dm in mass_events(log):
+                ax.axvline(t_ev, color=color, ls=":", lw=0.9, alpha=0.8, gid="mass-event")
+                if col == "mass_est_kg":
+                    ax.annotate(f"{dm * 1e3:+.0f} g", (t_ev, 0.98), xycoords=("data", "axes fraction"),
+                                fontsize=7, ha="left", va="top", color=color, gid="mass-event")
+            if ends[i] not in NORMAL_END and len(log):
+                t_end = float(log[-1, _C["t_s"]])
+                ax.axvline(t_end, color="red", lw=1.2, gid="end-mark")
+                if ax is axes.flat[0]:
+                    ax.annotate(str(ends[i]), (t_end, 0.5), xycoords=("data", "axes fraction"), rotation=90,
+                                fontsize=7, ha="right", va="center", color="red", gid="end-mark")
+        if not has_data:
+            ax.text(0.5, 0.5, EMPTY_NOTES.get(col, f"{col}: not logged by this harness"), transform=ax.transAxes,
+                    ha="center", va="center", fontsize=7, color="0.35", gid="empty-note")
+        if col == "location":
+            ax.yaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_title(name, fontsize=9, loc="left")
         ax.set_ylabel(ylabel, fontsize=8)
         ax.grid(alpha=0.3)
@@ -61,10 +113,29 @@ def figure5(runs: list[tuple[str, np.ndarray]], path: Path, title: str = "",
         ax.set_xlabel("t [s]", fontsize=8)
     if len(runs) > 1 or runs[0][0]:
         axes.flat[0].legend(fontsize=7, loc="best")
-    fig.suptitle(title + "  (dashed: reference / true mass)", fontsize=10)
+    bad = [(label, e, float(log[-1, _C["t_s"]]) if len(log) else 0.0)
+           for (label, log), e in zip(runs, ends) if e not in NORMAL_END]
+    if len(runs) == 1 and bad:
+        head = f"{title} — {bad[0][1].upper()} at t = {bad[0][2]:.1f} s"
+    elif bad:
+        head = f"{title} — {len(bad)} of {len(runs)} runs did not complete ({', '.join(sorted({b[1] for b in bad}))})"
+    else:
+        head = title
+    marks = "; dotted: mass events" if any(mass_events(log) for _, log in runs) else ""
+    fig.suptitle(head + f"  (dashed: reference / true mass{marks})", fontsize=10,
+                 color="red" if bad else "black")
     fig.tight_layout()
+    return fig
+
+
+def figure5(runs: list[tuple[str, np.ndarray]], path: Path, title: str = "",
+            panels: tuple = PANELS, status=None):
+    """Draw the panels for each ``(label, log)`` (``build_figure5``) and save a PNG; returns the
+    (closed) figure."""
+    fig = build_figure5(runs, title, panels, status)
     fig.savefig(path, dpi=110)
     plt.close(fig)
+    return fig
 
 
 def heatmap(axes, rows: list[dict], path: Path, title: str = "", threshold_m: float = 0.05,
