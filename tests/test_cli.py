@@ -18,9 +18,9 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
-from PIL import Image
 
-from longline.sim.kernel import COLUMNS
+from longline.records.columns import COLUMNS
+from longline.tools.harness import detail
 from mission.examples import EXAMPLES
 
 REPO = Path(__file__).resolve().parents[1]
@@ -40,26 +40,9 @@ def run(args: list[str], cwd: Path | None = None, timeout: float = 600) -> subpr
     return subprocess.run(args, capture_output=True, text=True, env=ENV, cwd=cwd, timeout=timeout)
 
 
-def detail(proc: subprocess.CompletedProcess) -> str:
-    return f"exit {proc.returncode}\nstdout:\n{proc.stdout[-3000:]}\nstderr:\n{proc.stderr[-3000:]}"
-
-
 def flat(text: str) -> str:
     """Undo rich's wrapping at the terminal width."""
     return " ".join(text.split())
-
-
-def check_png(path: Path, min_bytes: int = 20_000) -> None:
-    assert path.is_file(), f"missing {path}"
-    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", f"{path} is not a PNG"
-    assert path.stat().st_size > min_bytes, f"{path}: only {path.stat().st_size} bytes"
-    with Image.open(path) as im:
-        im.verify()
-    with Image.open(path) as im:
-        w, h = im.size
-        assert w >= 400 and h >= 300, (w, h)
-        extrema = im.convert("L").getextrema()
-        assert extrema[0] < extrema[1], "blank image"
 
 
 def read_log(path: Path) -> tuple[list[str], list[list[float]]]:
@@ -138,7 +121,7 @@ FINAL_MASS_REL = {"firefighting-robust": 0.3}
 
 
 @pytest.mark.parametrize("stem", EXAMPLE_IDS)
-def test_sim_example(example_runs, stem):
+def test_sim_example(example_runs, stem, check_png):
     from mission.schema import load_mission
 
     proc, out = example_runs[stem]
@@ -190,7 +173,7 @@ def test_sim_example(example_runs, stem):
     assert printed["sim_time_s"] == pytest.approx(s["sim_time_s"])
 
 
-def test_readme_setup_command(tmp_path):
+def test_readme_setup_command(tmp_path, check_png):
     """The README's second set-up command, exactly as written, from a copy of the repo layout."""
     readme = (REPO / "README.md").read_text(encoding="utf-8")
     block = re.search(r"## Set up and run\s+```bash\n(.*?)```", readme, re.S)
@@ -224,7 +207,7 @@ def test_readme_setup_command(tmp_path):
 # --------------------------------------------------------------------------------------------
 # sweeps
 # --------------------------------------------------------------------------------------------
-def check_sweep(out: Path, name: str, values: list[float], transit: bool) -> dict:
+def check_sweep(out: Path, name: str, values: list[float], transit: bool, check_png) -> dict:
     table = json.loads((out / "sweep.json").read_text())
     assert table["sweep"] == name
     assert table["parameter"] == "betas.cruise_speed_m_s"
@@ -250,20 +233,20 @@ def check_sweep(out: Path, name: str, values: list[float], transit: bool) -> dic
     return table
 
 
-def test_sweep_paper_velocity(tmp_path):
+def test_sweep_paper_velocity(tmp_path, check_png):
     out = tmp_path / "sv"
     proc = run(LONGLINE + ["sweep", "paper-velocity", "--out", str(out), "--jobs", "2"])
     assert proc.returncode == 0, detail(proc)
-    table = check_sweep(out, "paper-velocity", [0.25, 0.30, 0.35, 0.40, 0.45], transit=True)
+    table = check_sweep(out, "paper-velocity", [0.25, 0.30, 0.35, 0.40, 0.45], transit=True, check_png=check_png)
     assert table["jobs"] == 2
     assert table["figure"] == "Figures 6-7"
 
 
-def test_sweep_paper_fast(tmp_path):
+def test_sweep_paper_fast(tmp_path, check_png):
     out = tmp_path / "sf"
     proc = run(LONGLINE + ["sweep", "paper-fast", "--out", str(out)])
     assert proc.returncode == 0, detail(proc)
-    table = check_sweep(out, "paper-fast", [3.5], transit=True)
+    table = check_sweep(out, "paper-fast", [3.5], transit=True, check_png=check_png)
     assert table["figure"] == "Figure 8"
     # the load reached the transit end at 60 m, cruising near 3.5 m/s
     header, rows = read_log(out / table["runs"][0]["run"] / "log.csv")

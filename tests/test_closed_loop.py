@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from longline.records.columns import C_ROT, COLUMNS
+from longline.records.summary import summarize
 from longline.sim import run as sim
-from longline.sim import kernel as K
-from longline.sim.kernel import COLUMNS
 from longline.tools.sweep import SWEEPS, base_mission, plan
 
 
@@ -25,7 +25,7 @@ def paper_mass():
     out = []
     for m in missions(SWEEPS["paper-mass"]):
         r = sim.run(m)
-        out.append((m, r, sim.summarize(r)))
+        out.append((m, r, summarize(r)))
     return out
 
 
@@ -78,7 +78,7 @@ def test_load_sinks_below_the_ground_at_liftoff_as_in_the_paper(paper_mass):
 def test_paper_velocity_runs_reach_and_hold_their_cruise_speed():
     for m in missions(SWEEPS["paper-velocity"]):
         r = sim.run(m)
-        s = sim.summarize(r)
+        s = summarize(r)
         assert s["stable"] and s["status"] == "completed", m.name
         assert s["final_location"] == 5
         v = m.betas.cruise_speed_m_s
@@ -91,7 +91,7 @@ def test_paper_velocity_runs_reach_and_hold_their_cruise_speed():
 def test_paper_fast_transit_reaches_3_5_m_s():
     m = load_mission(EXAMPLES / "paper-fast.yaml")
     r = sim.run(m)
-    s = sim.summarize(r)
+    s = summarize(r)
     assert s["stable"], s
     vx = r.log[:, C["load_vx_m_s"]]
     assert abs(vx[-1] - 3.5) < 0.05
@@ -100,7 +100,7 @@ def test_paper_fast_transit_reaches_3_5_m_s():
 
 def test_diagonal_firefighting_mission_lands_on_its_point():
     m = load_mission(EXAMPLES / "firefighting.yaml")
-    s = sim.summarize(sim.run(m))
+    s = summarize(sim.run(m))
     assert s["stable"] and s["final_location"] == 8
     assert s["landing_error_m"] < 0.01
     assert all(x is not None and x <= 2.5 for x in s["mass_settle_s"])
@@ -117,7 +117,7 @@ def test_projection_keeps_the_estimate_inside_its_bounds():
     m = Mission.model_validate(data)
     r = sim.run(m)
     m_hat = r.log[:, C["mass_est_kg"]]
-    assert np.all(np.isfinite(r.log[:, :K.C_ROT]))  # (the paper plant logs no rotors: NaN)
+    assert np.all(np.isfinite(r.log[:, :C_ROT]))  # (the paper plant logs no rotors: NaN)
     assert m_hat.min() >= 0.0 and m_hat.max() <= 0.05
     assert m_hat.max() == 0.05  # it did hit the bound
 

@@ -6,6 +6,8 @@ Real processes: the plant in real time, the companion at 250 Hz, the load report
 
 from __future__ import annotations
 
+import pytest
+
 import json
 import os
 import subprocess
@@ -14,7 +16,7 @@ import textwrap
 import time
 from pathlib import Path
 
-from tests.plant_helpers import PlantProcess
+from longline.tools.harness import PlantProcess
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSION = ROOT / "mission" / "examples" / "paper-velocity.yaml"
@@ -86,3 +88,6 @@ def test_zenoh_load_source_at_10_hz(tmp_path):
     assert "load source: zenoh key" in proc.stdout, proc.stdout[-2000:]
     s = _check(tmp_path / "out", proc)
     print("10 Hz zenoh load:", s["mass_settle_s"], s["max_load_pos_err_m_by_location"])
+
+
+pytestmark = pytest.mark.slow  # flies processes (tests/conftest.py: the quick subset is -m "not slow")

@@ -20,11 +20,9 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
 import re
 import signal
 import subprocess
-import sys
 import time
 import uuid
 from pathlib import Path
@@ -34,244 +32,15 @@ import numpy as np
 import pytest
 import yaml
 
-from tests.plant_helpers import PlantProcess, free_udp_port
+from longline.tools.harness import ENV, PY, Observer, Rig, free_udp_port, tail, wait_until
+from longline.tools.harness import run_longline as cli
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "mission" / "examples"
-ENV = dict(os.environ, MAVLINK20="1", PYTHONUNBUFFERED="1")
-PY = sys.executable
 REPORT: dict[str, Any] = {}
-
-# A Zenoh subscriber in its own process: records every telemetry/state and telemetry/event
-# sample of one vehicle as a JSON line, writes PATH.ready once the vehicle's liveliness token
-# has answered (so its subscriptions are known to the companion), and exits when its stdin is
-# closed or after DURATION_S.
-OBSERVER = r"""
-import json, sys, threading, time
-import zenoh
-vehicle, path, duration = sys.argv[1], sys.argv[2], float(sys.argv[3])
-cfg = zenoh.Config()
-cfg.insert_json5("mode", '"peer"')
-lock = threading.Lock()
-fh = open(path, "w", buffering=1)
-def recorder(kind):
-    def cb(sample):
-        line = json.dumps({"kind": kind, "rx": time.monotonic(), "data": json.loads(sample.payload.to_string())})
-        with lock:
-            fh.write(line + "\n")
-    return cb
-stop = threading.Event()
-def wait_stdin():
-    sys.stdin.read()
-    stop.set()
-threading.Thread(target=wait_stdin, daemon=True).start()
-with zenoh.open(cfg) as s:
-    subs = [s.declare_subscriber(f"longline/{vehicle}/telemetry/state", recorder("state")),
-            s.declare_subscriber(f"longline/{vehicle}/telemetry/event", recorder("event"))]
-    t_end = time.monotonic() + duration
-    found = False
-    while not found and not stop.is_set() and time.monotonic() < t_end:
-        found = any(r.ok is not None for r in s.liveliness().get(f"longline/{vehicle}/alive", timeout=0.5))
-        if not found:
-            time.sleep(0.1)
-    if found:
-        open(path + ".ready", "w").close()
-        stop.wait(max(0.0, t_end - time.monotonic()))
-    for sub in subs:
-        sub.undeclare()
-with lock:
-    fh.close()
-sys.exit(0 if found else 3)
-"""
 
 
 # ------------------------------------------------------------------------------ helpers
-
-def vehicle_name(request: pytest.FixtureRequest) -> str:
-    return f"t-{request.node.name.replace('[', '-').replace(']', '')}-{uuid.uuid4().hex[:8]}"
-
-
-def wait_until(pred: Callable[[], Any], timeout: float, what: str, diag: Callable[[], str] = lambda: "",
-               period: float = 0.05) -> Any:
-    t_end = time.monotonic() + timeout
-    while True:
-        x = pred()
-        if x:
-            return x
-        if time.monotonic() >= t_end:
-            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}\n{diag()}")
-        time.sleep(period)
-
-
-def cli(*args: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
-    """``longline ARGS`` in its own process."""
-    return subprocess.run([PY, "-m", "longline", *args], capture_output=True, text=True, env=ENV, cwd=ROOT,
-                          timeout=timeout)
-
-
-def tail(path: Path, n: int = 3000) -> str:
-    try:
-        return path.read_text(errors="replace")[-n:]
-    except FileNotFoundError:
-        return f"({path} missing)"
-
-
-def proc_state(p: subprocess.Popen) -> str:
-    """``pid``, exit code or the kernel's state of a child (R running, S sleeping, T stopped)."""
-    if p.poll() is not None:
-        return f"[pid {p.pid} exited {p.returncode}]"
-    try:
-        state = next(ln for ln in Path(f"/proc/{p.pid}/status").read_text().splitlines() if ln.startswith("State:"))
-        return f"[pid {p.pid} {state.split(':', 1)[1].strip()}, wchan {Path(f'/proc/{p.pid}/wchan').read_text()}]"
-    except (OSError, StopIteration):
-        return f"[pid {p.pid}]"
-
-
-class Proc:
-    """A child process with its output in a log file."""
-
-    def __init__(self, name: str, args: list[str], log: Path, stdin: bool = False):
-        self.name, self.log = name, log
-        self._fh = open(log, "w")
-        self.p = subprocess.Popen(args, stdout=self._fh, stderr=subprocess.STDOUT, env=ENV, cwd=ROOT,
-                                  stdin=subprocess.PIPE if stdin else subprocess.DEVNULL)
-
-    def text(self) -> str:
-        return self.log.read_text(errors="replace")
-
-    def alive(self) -> bool:
-        return self.p.poll() is None
-
-    def signal(self, sig: int) -> None:
-        if self.alive():
-            self.p.send_signal(sig)
-
-    def wait(self, timeout: float) -> int:
-        return self.p.wait(timeout)
-
-    def stop(self, timeout: float = 10.0) -> int | None:
-        if self.p.stdin is not None and not self.p.stdin.closed:
-            try:
-                self.p.stdin.close()
-            except OSError:
-                pass
-        if self.alive():
-            self.p.terminate()
-            try:
-                self.p.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.p.kill()
-                self.p.wait(5)
-        self._fh.close()
-        return self.p.returncode
-
-
-class Observer(Proc):
-    """The Zenoh subscriber process (``OBSERVER``); ``poll()`` reads what it recorded so far."""
-
-    def __init__(self, vehicle: str, tmp: Path, duration_s: float = 240.0):
-        self.path = tmp / f"observer-{vehicle}.jsonl"
-        super().__init__("observer", [PY, "-c", OBSERVER, vehicle, str(self.path), str(duration_s)],
-                         tmp / f"observer-{vehicle}.log", stdin=True)
-        self.states: list[dict] = []
-        self.events: list[dict] = []
-        self._off = 0
-        self._partial = b""
-
-    def wait_ready(self, timeout: float = 60.0) -> None:
-        wait_until(lambda: Path(str(self.path) + ".ready").exists() or not self.alive(), timeout,
-                   "the observer to find the companion", lambda: tail(self.log))
-        assert Path(str(self.path) + ".ready").exists(), f"observer gave up:\n{tail(self.log)}"
-
-    def poll(self) -> None:
-        try:
-            with open(self.path, "rb") as fh:
-                fh.seek(self._off)
-                data = fh.read()
-        except FileNotFoundError:
-            return
-        self._off += len(data)
-        lines = (self._partial + data).split(b"\n")
-        self._partial = lines.pop()
-        for ln in lines:
-            if ln.strip():
-                rec = json.loads(ln)
-                (self.states if rec["kind"] == "state" else self.events).append(rec["data"])
-
-    def event_texts(self) -> list[str]:
-        self.poll()
-        return [str(e.get("text")) for e in self.events]
-
-    def has_event(self, text: str) -> bool:
-        return any(text in t for t in self.event_texts())
-
-    def last_state(self) -> dict | None:
-        self.poll()
-        return self.states[-1] if self.states else None
-
-
-class Rig:
-    """Processes of one test; ``close()`` stops every one of them (the test's ``finally``)."""
-
-    def __init__(self, tmp: Path, vehicle: str):
-        self.tmp, self.vehicle = tmp, vehicle
-        self.port = free_udp_port()
-        self.plant: PlantProcess | None = None
-        self.procs: list[Proc] = []
-
-    def start_plant(self, mission: Path, clock: str = "lockstep", load_mass_kg: float | None = None) -> PlantProcess:
-        """The plant configured as ``longline fly`` configures it for ``mission``."""
-        from companion.node.main import plant_config_for
-        from mission.schema import load_mission
-
-        data = plant_config_for(load_mission(mission))
-        if load_mass_kg is not None:
-            data["vehicle"]["load_mass_kg"] = load_mass_kg
-        cfg = self.tmp / f"plant-config-{self.port}.json"
-        cfg.write_text(json.dumps(data))
-        self.plant = PlantProcess(self.tmp, clock, ["--config", str(cfg)], port=self.port)
-        return self.plant
-
-    def start_companion(self, *extra: str) -> Proc:
-        p = Proc("companion", [PY, "-m", "longline", "companion", "--mavlink", f"udpout://127.0.0.1:{self.port}",
-                               "--vehicle", self.vehicle, *extra], self.tmp / f"companion-{self.vehicle}.log")
-        self.procs.append(p)
-        return p
-
-    def start_proc(self, name: str, longline_args: list[str]) -> Proc:
-        p = Proc(name, [PY, "-m", "longline", *longline_args], self.tmp / f"{name}-{self.vehicle}.log")
-        self.procs.append(p)
-        return p
-
-    def start_observer(self) -> Observer:
-        o = Observer(self.vehicle, self.tmp)
-        self.procs.append(o)
-        return o
-
-    def diag(self) -> str:
-        parts = [f"--- {p.name} {proc_state(p.p)} ({p.log.name}):\n{tail(p.log)}" for p in self.procs]
-        if self.plant is not None:
-            parts.append(f"--- plant {proc_state(self.plant.proc)}:\n{tail(self.plant.stderr_path)}")
-        return "\n".join(parts)
-
-    def plant_log(self) -> str:
-        return self.plant.log_text() if self.plant is not None else ""
-
-    def close(self) -> None:
-        for p in reversed(self.procs):
-            p.stop()
-        if self.plant is not None:
-            self.plant.stop()
-
-
-@pytest.fixture
-def rig(tmp_path, request):
-    r = Rig(tmp_path, vehicle_name(request))
-    try:
-        yield r
-    finally:
-        r.close()
-
 
 def ok_cli(res: subprocess.CompletedProcess, rig: Rig | None = None) -> str:
     assert res.returncode == 0, (f"exit {res.returncode}\nstdout: {res.stdout}\nstderr: {res.stderr}\n"
@@ -305,20 +74,21 @@ def plant_event_time_us(log: str, event: str) -> int:
 # ------------------------------------------------------------------------------ 1. longline fly
 
 def test_fly_lockstep_lands_and_agrees_with_the_in_process_simulator(tmp_path):
+    from longline.records.columns import COLUMNS
+    from longline.records.summary import summarize
     from longline.sim import run as sim
-    from longline.sim.kernel import COLUMNS
     from mission.schema import load_mission
 
     path = EXAMPLES / "paper-mass.yaml"
     out = tmp_path / "fly"
     t0 = time.monotonic()
     errf = open(tmp_path / "fly.log", "w")
-    p = subprocess.Popen([PY, "-m", "longline", "fly", str(path), "--out", str(out),
+    p = subprocess.Popen([PY, "-P", "-m", "longline", "fly", str(path), "--out", str(out),
                           "--port", str(free_udp_port())], stdout=errf, stderr=subprocess.STDOUT, env=ENV, cwd=ROOT)
     try:
         m = load_mission(path)
         r = sim.run(m)  # meanwhile, in process
-        ref = sim.summarize(r)
+        ref = summarize(r)
         rc = p.wait(150)
     finally:
         if p.poll() is None:
@@ -706,3 +476,6 @@ def test_realtime_flight_deadline_misses_and_setpoint_latency(rig, tmp_path):
     assert s["control_periods"] >= 0.5 * 250 * s["sim_time_s"]
     assert fig["miss_fraction"] < 0.2
     assert 0 < st["setpoint_latency_us_p50"] < 20_000 and st["setpoint_latency_us_p99"] < 200_000
+
+
+pytestmark = pytest.mark.slow  # flies processes (tests/conftest.py: the quick subset is -m "not slow")

@@ -41,3 +41,6 @@ def test_compose_stack_smoke(tmp_path):
     assert proc.returncode == 0, f"{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}\n--- compose logs ---\n{logs}"
     assert "PASS" in proc.stdout
     assert "summary ok" in proc.stdout and "failsafe landed" in proc.stdout
+
+
+pytestmark = pytest.mark.slow  # flies processes (tests/conftest.py: the quick subset is -m "not slow")

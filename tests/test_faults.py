@@ -13,7 +13,6 @@ import csv
 import json
 import math
 import os
-import signal
 import socket
 import subprocess
 import time
@@ -22,8 +21,13 @@ from pathlib import Path
 import pytest
 
 from longline.sim.faultmodel import FaultModel, FaultSpec, FaultSpecError, load_proxy_spec
-from tests.plant_helpers import PlantProcess, connect, free_udp_port
-from tests.test_companion_sitl import EXAMPLES, PY, ROOT, Rig, cli, tail, vehicle_name, wait_until
+from longline.tools.harness import (PlantProcess, Proc, Rig, free_udp_port, longline_cmd, tail, vehicle_name,
+                                    wait_until)
+from longline.tools.harness import connect_plant as connect
+from longline.tools.harness import run_longline as cli
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "mission" / "examples"
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
@@ -99,29 +103,20 @@ def test_fault_spec_refuses_bad_values_naming_the_field(tmp_path):
 
 # ------------------------------------------------------------------------------ 2. the proxy on UDP
 
-class ProxyProcess:
+class ProxyProcess(Proc):
+    """``longline proxy`` to a vehicle's port, once it says it is ready; ``stop()`` its counters."""
+
     def __init__(self, tmp: Path, vehicle_port: int, *args: str):
         self.port = free_udp_port()
         self.stats_path = tmp / f"proxy-{self.port}.json"
-        self.log = tmp / f"proxy-{self.port}.log"
-        self._fh = open(self.log, "w")
-        self.p = subprocess.Popen([PY, "-m", "longline", "proxy", "--listen", f"udpin://127.0.0.1:{self.port}",
-                                   "--to", f"udpout://127.0.0.1:{vehicle_port}", "--stats", str(self.stats_path),
-                                   *args], stdout=self._fh, stderr=subprocess.STDOUT, cwd=ROOT,
-                                  env=dict(os.environ, MAVLINK20="1", PYTHONUNBUFFERED="1"))
-        wait_until(lambda: "proxy ready" in self.log.read_text() or self.p.poll() is not None, 60,
-                   "the proxy", lambda: tail(self.log))
-        assert self.p.poll() is None, tail(self.log)
+        super().__init__("proxy", longline_cmd("proxy", "--listen", f"udpin://127.0.0.1:{self.port}", "--to",
+                                               f"udpout://127.0.0.1:{vehicle_port}", "--stats", str(self.stats_path),
+                                               *args), tmp / f"proxy-{self.port}.log")
+        wait_until(lambda: "proxy ready" in self.text() or not self.alive(), 60, "the proxy", lambda: tail(self.log))
+        assert self.alive(), tail(self.log)
 
-    def stop(self) -> dict:
-        if self.p.poll() is None:
-            self.p.send_signal(signal.SIGTERM)
-            try:
-                self.p.wait(20)
-            except subprocess.TimeoutExpired:
-                self.p.kill()
-                self.p.wait(5)
-        self._fh.close()
+    def stop(self) -> dict:  # type: ignore[override]
+        super().stop(20)
         assert self.p.returncode == 0, tail(self.log)
         return json.loads(self.stats_path.read_text())
 
@@ -284,7 +279,7 @@ def test_firefighting_through_10pc_loss_and_20ms_jitter_ends_landed_with_its_loa
     take-off; the delay-tolerant tuning (firefighting-robust.yaml) must complete it.
     Printed: the outcome, landing error, mass settling, proxy counters."""
     mission = EXAMPLES / f"{stem}.yaml"
-    rig = Rig(tmp_path, vehicle_name(request))
+    rig = Rig(tmp_path, vehicle_name(request.node.name))
     out = tmp_path / "out"
     px = None
     try:
@@ -356,7 +351,7 @@ def test_kill_9_campaign_plant_lands_with_the_load_and_logs_are_intact(tmp_path)
     """Two seeded runs of ``longline chaos kill`` (seed 2: kills at 9.0 s and 4.6 s of the flight);
     the note's ten runs are ``--runs 10 --seed 1``. The campaign's own checks must pass, and the
     leftovers are checked again here from the files."""
-    from longline.sim.kernel import COLUMNS
+    from longline.records.columns import COLUMNS
 
     out = tmp_path / "chaos"
     res = cli("chaos", "kill", "--runs", "2", "--seed", "2", "--jobs", "2", "--out", str(out), timeout=900)

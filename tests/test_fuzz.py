@@ -46,6 +46,7 @@ from hypothesis import strategies as st
 from pydantic import BaseModel
 
 from longline.tools import fuzz as fz
+from longline.tools.harness import free_tcp_port, free_udp_port
 
 M = fz.M
 ROOT = Path(__file__).resolve().parents[1]
@@ -188,7 +189,7 @@ class CompanionRig:
         from companion.node.mavlink_link import MavlinkLink
 
         self.Request = Request
-        self.port = fz.free_udp_port()
+        self.port = free_udp_port()
         self.link = MavlinkLink(f"udpin://127.0.0.1:{self.port}", load_source=load_source)
         self.logs: list[str] = []
         self.comp = Companion(self.link, f"fz-{uuid.uuid4().hex[:8]}", log=self.logs.append)
@@ -650,7 +651,7 @@ def zenoh_rig(mission, tmp_path_factory):
 
     from companion.node.bus import ZenohBus
 
-    port = fz.free_udp_port()  # a free TCP port too, in practice
+    port = free_tcp_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     cfg_file = tmp_path_factory.mktemp("fuzz-zenoh") / "node.json5"
     cfg_file.write_text(json.dumps({"mode": "peer", "listen": {"endpoints": [endpoint]},
@@ -788,6 +789,8 @@ def test_cli_fuzz_help_and_bad_flags(tmp_path):
                  ["--json", str(tmp_path)]):
         res = runner.invoke(app, ["fuzz", *args])
         assert res.exit_code == 2, (args, res.output)
-    with pytest.raises(SystemExit) as e:  # python -m longline.tools.fuzz is the same command
-        fz.main(["--frames", "-5"])
-    assert e.value.code == 2
+    # the tool is a floor below the CLI: importing it loads no part of the command line
+    res = subprocess.run([sys.executable, "-P", "-c", "import sys, longline.tools.fuzz; "
+                          "sys.exit(any(m.startswith('longline.cli') for m in sys.modules))"],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr

@@ -14,13 +14,14 @@ from companion.blend import blend_init, blend_step
 from companion.controller import companion_init, companion_step
 from companion.params import Betas
 from mission.compile import plan
-from longline.sim import kernel as K
+from longline.records.columns import COLUMNS
+from longline.records.summary import summarize
 from longline.sim import run as sim
 from longline.sim.kernel import measure
 from mission.examples import EXAMPLES
 from mission.schema import MissionError, PointM, load_mission, parse_mission
 
-C = {n: i for i, n in enumerate(K.COLUMNS)}
+C = {n: i for i, n in enumerate(COLUMNS)}
 FAST = Betas(cruise_speed_m_s=3.5, forward_accel_m_s2=0.35, forward_decel_m_s2=0.35)
 
 
@@ -92,7 +93,7 @@ def test_anti_windup_freezes_the_estimate_while_the_thrust_is_clipped():
 def realistic():
     m = load_mission(EXAMPLES / "paper-mass-realistic.yaml")
     r = sim.run(m)
-    return m, r, sim.summarize(r)
+    return m, r, summarize(r)
 
 
 def test_realistic_paper_mass_starts_landed_with_a_slack_cable(realistic):
@@ -141,7 +142,7 @@ def test_lift_off_waits_for_a_taut_cable_and_the_load_leaving_the_ground(realist
 
 def test_paper_results_are_unchanged():
     """The paper plant and the paper's automaton reproduce the core issue's numbers exactly."""
-    s = sim.summarize(sim.run(load_mission(EXAMPLES / "paper-mass.yaml")))
+    s = summarize(sim.run(load_mission(EXAMPLES / "paper-mass.yaml")))
     assert s["mass_settle_s"] == [2.192, 1.219]
     assert s["landing_error_m"] == pytest.approx(0.0006038619429702408, rel=1e-9)
     assert s["peak_thrust_n"] == pytest.approx(5.849051660938236, rel=1e-9)

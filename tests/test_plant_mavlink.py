@@ -30,7 +30,11 @@ from typing import Any, Callable
 
 import pytest
 
-from tests.plant_helpers import PlantProcess, connect, mavutil
+from longline.tools.harness import PlantProcess
+from longline.tools.harness import connect_plant as connect
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
 
 M = mavutil.mavlink
 
@@ -971,3 +975,6 @@ def test_rearming_after_a_landing_is_not_undone_by_the_auto_disarm():
         st, ev = ap.step(st, c)
         assert "disarmed after landing" not in ev
     assert st.armed
+
+
+pytestmark = pytest.mark.slow  # flies processes (tests/conftest.py: the quick subset is -m "not slow")

@@ -23,7 +23,7 @@ from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import FlightMode, LandedState, TelemetryAsync
 
 from sitl_plant.params import PlantConfig
-from tests.plant_helpers import PlantProcess
+from longline.tools.harness import PlantProcess
 
 T = TypeVar("T")
 
@@ -241,3 +241,6 @@ def test_mavsdk_param_plugin_reads_and_sets_plant_parameters(tmp_path):
             assert await within(param.get_param_float("MPC_LAND_SPEED"), 10, "get MPC_LAND_SPEED") == 0.5
 
     run(params, tmp_path)
+
+
+pytestmark = pytest.mark.slow  # flies processes (tests/conftest.py: the quick subset is -m "not slow")

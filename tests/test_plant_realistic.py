@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from pathlib import Path
 from typing import Any, Callable
@@ -23,7 +24,11 @@ from typing import Any, Callable
 import numpy as np
 import pytest
 
-from tests.plant_helpers import PlantProcess, connect, mavutil
+from longline.tools.harness import PlantProcess
+from longline.tools.harness import connect_plant as connect
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
 
 M = mavutil.mavlink
 LEVEL = [1.0, 0.0, 0.0, 0.0]
@@ -254,3 +259,6 @@ def test_sensor_noise_bias_and_latency_on_the_reports(plants, tmp_path):
     print(f"\nsensor model on the wire: load x mean {xb.mean():.4f} m (bias 0.1), std {xb.std():.4f} m (0.01); "
           f"quad reports delayed by {lag} lockstep periods")
     assert abs(xb.mean() - 0.1) < 0.003 and abs(xb.std() / 0.01 - 1.0) < 0.2
+
+
+pytestmark = pytest.mark.slow  # flies processes (tests/conftest.py: the quick subset is -m "not slow")

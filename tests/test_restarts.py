@@ -28,223 +28,32 @@ is stopped in a ``finally``; each test has its own UDP port, TCP port and vehicl
 
 from __future__ import annotations
 
+import pytest
+
 import json
 import os
-import signal
 import subprocess
-import sys
 import time
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Iterator
 
-import pytest
 import yaml
 
-from tests.plant_helpers import PlantProcess, connect, free_udp_port, mavutil
-from tests.test_companion_sitl import tail, vehicle_name, wait_until
+from longline.tools.harness import Observer, Proc, Rig, free_tcp_port, wait_until
+from longline.tools.harness import connect_plant as connect
+from longline.tools.harness import run_longline as cli
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "mission" / "examples"
-ENV = dict(os.environ, MAVLINK20="1", PYTHONUNBUFFERED="1")
-PY = sys.executable
 M = mavutil.mavlink
 COMPANION_COMPID = M.MAV_COMP_ID_ONBOARD_COMPUTER
 
-# A Zenoh subscriber in its own process, with the companion's own Zenoh configuration
-# (``longline.base.zenoh_config.zenoh_config``: peer mode, or a client of ENDPOINT): records every
-# telemetry/state and telemetry/event sample of one vehicle as a JSON line with its arrival time
-# (CLOCK_MONOTONIC, comparable across processes), writes PATH.ready once the vehicle's liveliness
-# token has answered, and exits when its stdin is closed or after DURATION_S.
-OBSERVER = r"""
-import json, sys, threading, time
-import zenoh
-from longline.base.zenoh_config import zenoh_config
-vehicle, path, duration, endpoint = sys.argv[1], sys.argv[2], float(sys.argv[3]), sys.argv[4]
-lock = threading.Lock()
-fh = open(path, "w", buffering=1)
-def recorder(kind):
-    def cb(sample):
-        line = json.dumps({"kind": kind, "rx": time.monotonic(), "data": json.loads(sample.payload.to_string())})
-        with lock:
-            fh.write(line + "\n")
-    return cb
-stop = threading.Event()
-def wait_stdin():
-    sys.stdin.read()
-    stop.set()
-threading.Thread(target=wait_stdin, daemon=True).start()
-with zenoh.open(zenoh_config(None if endpoint == "peer" else endpoint, None)) as s:
-    subs = [s.declare_subscriber(f"longline/{vehicle}/telemetry/state", recorder("state")),
-            s.declare_subscriber(f"longline/{vehicle}/telemetry/event", recorder("event"))]
-    t_end = time.monotonic() + duration
-    found = False
-    while not found and not stop.is_set() and time.monotonic() < t_end:
-        found = any(r.ok is not None for r in s.liveliness().get(f"longline/{vehicle}/alive", timeout=0.5))
-        if not found:
-            time.sleep(0.1)
-    if found:
-        open(path + ".ready", "w").close()
-        stop.wait(max(0.0, t_end - time.monotonic()))
-    for sub in subs:
-        sub.undeclare()
-with lock:
-    fh.close()
-sys.exit(0 if found else 3)
-"""
-
 
 # ------------------------------------------------------------------------------ helpers
-
-class Proc:
-    """A child process with its output in a log file."""
-
-    def __init__(self, name: str, args: list[str], log: Path, stdin: bool = False):
-        self.name, self.log = name, log
-        self._fh = open(log, "w")
-        self.spawned_wall = time.time()
-        self.spawned = time.monotonic()
-        self.p = subprocess.Popen(args, stdout=self._fh, stderr=subprocess.STDOUT, env=ENV, cwd=ROOT,
-                                  stdin=subprocess.PIPE if stdin else subprocess.DEVNULL)
-
-    def text(self) -> str:
-        return self.log.read_text(errors="replace")
-
-    def alive(self) -> bool:
-        return self.p.poll() is None
-
-    def kill9(self) -> None:
-        if self.alive():
-            self.p.send_signal(signal.SIGKILL)
-        self.p.wait(10)
-
-    def stop(self, timeout: float = 10.0) -> int | None:
-        if self.p.stdin is not None and not self.p.stdin.closed:
-            try:
-                self.p.stdin.close()
-            except OSError:
-                pass
-        if self.alive():
-            self.p.terminate()
-            try:
-                self.p.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.p.kill()
-                self.p.wait(5)
-        if not self._fh.closed:
-            self._fh.close()
-        return self.p.returncode
-
-
-class Observer(Proc):
-    """The Zenoh subscriber process (``OBSERVER``); ``poll()`` reads what it recorded so far."""
-
-    def __init__(self, vehicle: str, tmp: Path, endpoint: str | None = None, duration_s: float = 240.0):
-        self.path = tmp / f"observer-{vehicle}.jsonl"
-        super().__init__("observer", [PY, "-c", OBSERVER, vehicle, str(self.path), str(duration_s),
-                                      endpoint or "peer"], tmp / f"observer-{vehicle}.log", stdin=True)
-        self.states: list[dict] = []  # each with "rx": its arrival (monotonic)
-        self.events: list[dict] = []
-        self._off = 0
-        self._partial = b""
-
-    def wait_ready(self, timeout: float = 180.0) -> None:  # a stale compile cache: a minute or more
-        wait_until(lambda: Path(str(self.path) + ".ready").exists() or not self.alive(), timeout,
-                   "the observer to find the companion", lambda: tail(self.log))
-        assert Path(str(self.path) + ".ready").exists(), f"observer gave up:\n{tail(self.log)}"
-
-    def poll(self) -> None:
-        try:
-            with open(self.path, "rb") as fh:
-                fh.seek(self._off)
-                data = fh.read()
-        except FileNotFoundError:
-            return
-        self._off += len(data)
-        lines = (self._partial + data).split(b"\n")
-        self._partial = lines.pop()
-        for ln in lines:
-            if ln.strip():
-                rec = json.loads(ln)
-                d = dict(rec["data"], rx=rec["rx"])
-                (self.states if rec["kind"] == "state" else self.events).append(d)
-
-    def event(self, text: str) -> dict | None:
-        """The first event whose text contains ``text``."""
-        self.poll()
-        return next((e for e in self.events if text in str(e.get("text"))), None)
-
-    def texts(self) -> list[str]:
-        self.poll()
-        return [str(e.get("text")) for e in self.events]
-
-
-class Rig:
-    """Processes of one test; ``close()`` stops every one of them (the test's ``finally``)."""
-
-    def __init__(self, tmp: Path, vehicle: str):
-        self.tmp, self.vehicle = tmp, vehicle
-        self.port = free_udp_port()
-        self.plant: PlantProcess | None = None
-        self.procs: list[Proc] = []
-
-    def start_plant(self, mission: Path, **modes: float) -> PlantProcess:
-        """The lockstep plant configured as ``longline fly`` configures it, ``modes`` overriding
-        its autopilot's mode parameters (e.g. ``failsafe_hold_s``)."""
-        from companion.node.main import plant_config_for
-        from mission.schema import load_mission
-
-        data = plant_config_for(load_mission(mission))
-        data["modes"] = dict(modes)
-        cfg = self.tmp / f"plant-config-{self.port}.json"
-        cfg.write_text(json.dumps(data))
-        self.plant = PlantProcess(self.tmp, "lockstep", ["--config", str(cfg)], port=self.port)
-        return self.plant
-
-    def start(self, name: str, longline_args: list[str]) -> Proc:
-        p = Proc(name, [PY, "-m", "longline", *longline_args], self.tmp / f"{name}-{self.vehicle}.log")
-        self.procs.append(p)
-        return p
-
-    def start_companion(self, name: str, *extra: str) -> Proc:
-        return self.start(name, ["companion", "--mavlink", f"udpout://127.0.0.1:{self.port}",
-                                 "--vehicle", self.vehicle, *extra])
-
-    def start_observer(self, endpoint: str | None = None) -> Observer:
-        o = Observer(self.vehicle, self.tmp, endpoint)
-        self.procs.append(o)
-        return o
-
-    def diag(self) -> str:
-        parts = [f"--- {p.name} (pid {p.p.pid}, rc {p.p.poll()}, {p.log.name}):\n{tail(p.log)}" for p in self.procs]
-        if self.plant is not None:
-            parts.append(f"--- plant (rc {self.plant.proc.poll()}):\n{tail(self.plant.stderr_path)}")
-        return "\n".join(parts)
-
-    def plant_log(self) -> str:
-        return self.plant.log_text() if self.plant is not None else ""
-
-    def close(self) -> None:
-        for p in reversed(self.procs):
-            p.stop()
-        if self.plant is not None:
-            self.plant.stop()
-
-
-@pytest.fixture
-def rig(tmp_path, request):
-    r = Rig(tmp_path, vehicle_name(request))
-    try:
-        yield r
-    finally:
-        r.close()
-
-
-def cli(*args: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
-    """``longline ARGS`` in its own process."""
-    return subprocess.run([PY, "-m", "longline", *args], capture_output=True, text=True, env=ENV, cwd=ROOT,
-                          timeout=timeout)
-
 
 @contextmanager
 def zsession(endpoint: str | None = None) -> Iterator[Any]:
@@ -308,7 +117,7 @@ def in_order(text: str, marks: list[str]) -> bool:
 def fly_then_kill(rig: Rig, mission: Path, obs: Observer, at: str) -> tuple[Proc, int]:
     """A companion flies ``mission`` (``--start``) until its log shows ``at``; SIGKILL; returns
     the dead companion and where the plant log stood at the kill."""
-    first = rig.start_companion("companion-1", "--mission", str(mission), "--start")
+    first = rig.start_companion("--mission", str(mission), "--start", name="companion-1")
     obs.wait_ready()
     wait_until(lambda: at in first.text(), 180, f"the first companion to reach {at!r}", rig.diag)
     assert "failsafe" not in rig.plant_log()
@@ -323,11 +132,11 @@ def test_companion_restarted_in_failsafe_reports_refuses_start_and_leaves_the_la
     mission = EXAMPLES / "paper-mass.yaml"
     # a failsafe hold longer than the plant's 2 s default, so that the new companion (its start-up
     # takes seconds on a loaded machine) finds the vehicle still in the air
-    plant = rig.start_plant(mission, failsafe_hold_s=8.0)
+    plant = rig.start_plant(mission, modes={"failsafe_hold_s": 8.0})
     obs = rig.start_observer()
     _, n_kill = fly_then_kill(rig, mission, obs, "location 2 -> 4")
     # what a supervisor restarting the service would do: the same command line
-    second = rig.start_companion("companion-2", "--mission", str(mission), "--start")
+    second = rig.start_companion("--mission", str(mission), "--start", name="companion-2")
     busy = wait_until(lambda: obs.event("vehicle-busy (found armed at start-up)"), 120,
                       "the new companion to report the vehicle", rig.diag, period=0.1)
     t_found = busy["rx"] - second.spawned
@@ -392,10 +201,10 @@ def test_companion_restarted_in_failsafe_reports_refuses_start_and_leaves_the_la
 def test_companion_restarted_in_failsafe_lands_the_vehicle_on_command(rig):
     mission = EXAMPLES / "paper-mass.yaml"
     hold_s = 60.0  # the failsafe would land only a minute later: the landing seen here is the companion's
-    plant = rig.start_plant(mission, failsafe_hold_s=hold_s)
+    plant = rig.start_plant(mission, modes={"failsafe_hold_s": hold_s})
     obs = rig.start_observer()
     _, n_kill = fly_then_kill(rig, mission, obs, "location 2 -> 4")
-    second = rig.start_companion("companion-2")
+    second = rig.start_companion(name="companion-2")
     wait_until(lambda: obs.event("vehicle-busy (found armed at start-up)"), 120,
                "the new companion to report the vehicle", rig.diag, period=0.1)
     wait_until(lambda: any("mode AUTO.LOITER" in t and "(failsafe)" in t for t in obs.texts()), 30,
@@ -431,13 +240,13 @@ def test_companion_restarted_in_failsafe_lands_the_vehicle_on_command(rig):
 # ------------------------------------------------------------------------------ 3. armed on the ground
 
 def test_vehicle_armed_on_the_ground_by_someone_else_is_busy_and_abort_disarms_it(rig):
-    plant = rig.start_plant(EXAMPLES / "paper-mass.yaml")
+    plant = rig.start_plant(EXAMPLES / "paper-mass.yaml", modes={})
     gcs = connect(plant.port)
     try:
         gcs.mav.command_long_send(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
         wait_until(lambda: "] armed" in rig.plant_log(), 30, "the ground station to arm the vehicle", rig.diag)
         obs = rig.start_observer()
-        rig.start_companion("companion")
+        rig.start_companion()
         obs.wait_ready()
         busy = wait_until(lambda: obs.event("vehicle-busy (found armed at start-up)"), 120,
                           "the companion to report the vehicle", rig.diag, period=0.1)
@@ -473,9 +282,9 @@ def test_zenoh_router_restart_mid_flight(rig, tmp_path):
         return r
 
     router = start_router("router-1")
-    plant = rig.start_plant(mission)
+    plant = rig.start_plant(mission, modes={})
     obs = rig.start_observer(ep)
-    comp = rig.start_companion("companion", "--zenoh", ep, "--mission", str(mission), "--start",
+    comp = rig.start_companion("--zenoh", ep, "--mission", str(mission), "--start",
                                "--exit-when-done", "--out", str(out))
     obs.wait_ready()
     wait_until(lambda: "location 2 -> 4" in comp.text(), 180, "the flight to get going", rig.diag)
@@ -495,10 +304,11 @@ def test_zenoh_router_restart_mid_flight(rig, tmp_path):
     assert res.returncode == 0 and "phase=" in res.stdout, res
     in_flight = "phase=flying" in res.stdout
     # meanwhile, the same mission undisturbed, in process
+    from longline.records.summary import summarize
     from longline.sim import run as sim
     from mission.schema import load_mission
 
-    ref = sim.summarize(sim.run(load_mission(mission)))
+    ref = summarize(sim.run(load_mission(mission)))
     try:
         rc = comp.p.wait(150)
     except subprocess.TimeoutExpired:
@@ -537,9 +347,5 @@ def test_zenoh_router_restart_mid_flight(rig, tmp_path):
           f"{s['control_periods']} periods")
 
 
-def free_tcp_port() -> int:
-    import socket
 
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+pytestmark = pytest.mark.slow  # flies processes (tests/conftest.py: the quick subset is -m "not slow")

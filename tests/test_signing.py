@@ -32,7 +32,7 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 from longline.base import signing as sg  # noqa: E402
-from tests.plant_helpers import PlantProcess, free_udp_port  # noqa: E402
+from longline.tools.harness import PlantProcess, free_udp_port  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "mission" / "examples"

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -27,7 +26,7 @@ from longline.cli.app import app  # noqa: E402
 from mission.examples import EXAMPLES  # noqa: E402
 from mission.schema import load_mission  # noqa: E402
 from sitl_plant.params import AutopilotParams  # noqa: E402
-from tests.test_cli import check_png, detail  # noqa: E402
+from longline.tools.harness import detail, free_tcp_port  # noqa: E402
 
 LONGLINE = [sys.executable, "-m", "longline"]
 ENV = dict(os.environ, MPLBACKEND="Agg")
@@ -40,12 +39,6 @@ def files_of(d: Path) -> dict[str, Path]:
 
 def without(d: dict, keys) -> dict:
     return {k: v for k, v in d.items() if k not in keys}
-
-
-def free_tcp_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +57,7 @@ def cluster(local_paper_mass):
         yield c
 
 
-def test_paper_mass_dask_equals_local_pool(local_paper_mass, cluster, tmp_path):
+def test_paper_mass_dask_equals_local_pool(local_paper_mass, cluster, tmp_path, check_png):
     local_out, local, local_wall = local_paper_mass
     out = tmp_path / "paper-mass"
     t0 = time.perf_counter()
@@ -102,7 +95,7 @@ def test_paper_mass_dask_equals_local_pool(local_paper_mass, cluster, tmp_path):
     check_png(out / "plots.png")
 
 
-def test_grid_on_dask_rows_for_every_combination_and_heatmap(cluster, tmp_path):
+def test_grid_on_dask_rows_for_every_combination_and_heatmap(cluster, tmp_path, check_png):
     base = load_mission(EXAMPLES / "paper-mass.yaml")
     mass = S.Axis("vehicle.load_mass_kg", (0.0, 0.1), "m_l", "kg", ".2f", "m")  # 0 kg: invalid
     axes = (mass, S.Axis(S.MISMATCH, (0.8, 1.2), "mismatch", "", ".1f", "k"))
@@ -160,7 +153,7 @@ def test_worker_exception_is_reported_with_the_run_name(cluster):
     assert row["status"] == "error" and row["run"] == "broken-run" and "ZeroDivisionError" in row["error"]
 
 
-def test_cli_sweep_on_dask(cluster, tmp_path):
+def test_cli_sweep_on_dask(cluster, tmp_path, check_png):
     out = tmp_path / "fast"
     proc = subprocess.run(LONGLINE + ["sweep", "paper-fast", "--out", str(out), "--dask", cluster.scheduler_address],
                           capture_output=True, text=True, env=ENV, timeout=600)

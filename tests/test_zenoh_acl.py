@@ -38,8 +38,7 @@ from typing import Any
 import pytest
 import yaml
 
-from tests.plant_helpers import PlantProcess, free_udp_port
-from tests.test_companion_sitl import wait_until
+from longline.tools.harness import PlantProcess, Proc, free_tcp_port, free_udp_port, run_longline, start_router, wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "mission" / "examples"
@@ -51,36 +50,8 @@ PY = sys.executable
 
 # ------------------------------------------------------------------------------ helpers
 
-def free_tcp_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def cli(*args: str, env: dict | None = None, timeout: float = 60.0) -> subprocess.CompletedProcess:
-    return subprocess.run([PY, "-m", "longline", *args], capture_output=True, text=True, env=env or ENV,
-                          cwd=ROOT, timeout=timeout)
-
-
-class Proc:
-    def __init__(self, args: list[str], log: Path):
-        self.log = log
-        self._fh = open(log, "w")
-        self.p = subprocess.Popen([PY, "-m", "longline", *args], stdout=self._fh, stderr=subprocess.STDOUT,
-                                  stdin=subprocess.DEVNULL, env=ENV, cwd=ROOT)
-
-    def text(self) -> str:
-        return self.log.read_text(errors="replace")
-
-    def stop(self, timeout: float = 15.0) -> None:
-        if self.p.poll() is None:
-            self.p.terminate()
-            try:
-                self.p.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.p.kill()
-                self.p.wait(5)
-        self._fh.close()
+    return run_longline(*args, env=env or ENV, cwd=ROOT, timeout=timeout)
 
 
 def client_config(endpoint: str, user: str | None = None, password: str | None = None, mode: str = "client"):
@@ -159,11 +130,7 @@ class Security:
         self.cred["unknown-user"] = secret(d / "unknown.cred", "mallory:" + "y" * 32 + "\n")
         self.port = free_tcp_port()
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
-        self.router = Proc(["router", "--zenoh-config", str(d / "router.json5"), "--listen", self.endpoint],
-                           d / "router.log")
-        wait_until(lambda: "zenoh router listening" in self.router.text() or self.router.p.poll() is not None,
-                   60, "the router", self.router.text)
-        assert self.router.p.poll() is None, self.router.text()
+        self.router = start_router(d, self.endpoint, d / "router.json5", env=ENV)
 
 
 @pytest.fixture(scope="module")
@@ -268,8 +235,9 @@ def test_operator_commands_while_rogue_sessions_are_refused_and_change_nothing(s
     cfg.write_text(json.dumps(plant_config_for(load_mission(good))))
     udp = free_udp_port()
     plant = PlantProcess(tmp_path, "lockstep", ["--config", str(cfg)], port=udp)
-    comp = Proc(["companion", "--mavlink", f"udpout://127.0.0.1:{udp}", "--vehicle", vehicle,
-                 "--zenoh", sec.endpoint, "--zenoh-credentials", str(sec.cred["vehicle"])], tmp_path / "companion.log")
+    comp = Proc.longline("companion", ["companion", "--mavlink", f"udpout://127.0.0.1:{udp}", "--vehicle", vehicle,
+                                       "--zenoh", sec.endpoint, "--zenoh-credentials", str(sec.cred["vehicle"])],
+                         tmp_path / "companion.log", env=ENV)
     sessions: list[Any] = []
     entities: list[Any] = []  # watchers, the observer's forged queryable and token
 
@@ -519,3 +487,6 @@ def test_bad_credentials_and_router_configs_are_refused_before_anything_starts(t
     assert [w for w in rs.warnings if "EXAMPLE" in w] and len(rs.warnings) == 1, rs.warnings
     for user in rs.users:
         assert parse_credentials((ship / f"{user}.cred").read_text(), user).user == user
+
+
+pytestmark = pytest.mark.slow  # flies processes (tests/conftest.py: the quick subset is -m "not slow")

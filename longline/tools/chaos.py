@@ -210,7 +210,7 @@ def run_one(mission_path: Path, run_dir: Path, kill_at_s: float, clock: str = "l
             log: Callable[[str], None] = lambda s: None) -> dict[str, Any]:
     """One run: fly, kill the companion when its log reaches ``kill_at_s``, check the leftovers."""
     from companion.node.main import plant_config_for
-    from longline.sim.kernel import COLUMNS
+    from longline.records.columns import COLUMNS
     from mission.schema import load_mission
 
     m = load_mission(mission_path)

@@ -42,8 +42,9 @@ from typing import Any, Callable, Iterable
 import numpy as np
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from longline.sim import run as sim
+from longline.records.logfile import write_outputs
 from longline.records.plots import PANELS, figure5, heatmap
+from longline.sim import run as sim
 from mission.examples import EXAMPLES
 from mission.schema import Mission, MissionError, load_mission, parse_mission
 
@@ -329,11 +330,11 @@ class RunOutput:
 
 
 def fly_one(m: Mission, keep_log: bool) -> RunOutput:
-    """Fly ``m``; return its summary and the bytes of the files ``sim.write_outputs`` writes
+    """Fly ``m``; return its summary and the bytes of the files ``write_outputs`` writes
     (written to a scratch directory on the worker, then read back)."""
     r = sim.run(m)
     with tempfile.TemporaryDirectory(prefix="longline-run-") as d:
-        summary = sim.write_outputs(r, Path(d), plot=False)
+        summary = write_outputs(r, Path(d), plot=False)
         files = {p.name: p.read_bytes() for p in sorted(Path(d).iterdir()) if p.is_file()}
     return RunOutput(m.name, summary, files, r.log if keep_log else None)
 
