@@ -17,6 +17,9 @@ from companion.automaton import AutomatonState, Reference, TrajConst
 from companion.blend import BlendState, blend_init, blend_step
 from companion.ground_ops import GroundConst, GroundState
 from companion.load_control import LoadConst, control_force, desired_cable, desired_mu, mass_rate, mass_update
+from companion.robust_control import (RobustConst, RobustState, clamp_dt, dob_step, integral_step, limit_mu,
+                                      quad_force_ff, release_step, robust_init, scheduled_gains,
+                                      tension_mass_rate)
 from companion.setpoint import desired_rotation, thrust
 from longline.base import vec as v
 from longline.base.filters import Deriv3, RotRate, deriv3_init, deriv3_step, rotrate_init, rotrate_step
@@ -36,6 +39,7 @@ class CompanionConst(NamedTuple):
     blend_max_jerk_m_s3: float
     thrust_max_n: float  # inf: unlimited
     accel_from_reference: bool  # a of eqs (17), (26) from the reference instead of measured
+    robust: RobustConst  # robust.on: the `robust` controller (docs/robust-control.md), else the paper's
 
 
 class Measurement(NamedTuple):
@@ -48,6 +52,8 @@ class Measurement(NamedTuple):
     quat: Quat  # vehicle attitude body -> world
     p_q: Vec3  # quad position (taut cable: p_l + l q)
     v_q: Vec3  # quad velocity
+    tension_n: float = math.nan  # measured cable tension [N]; NaN: not measured (the default
+    # is for Python callers only: numba-compiled code must give every field)
 
 
 class CompanionState(NamedTuple):
@@ -60,6 +66,7 @@ class CompanionState(NamedTuple):
     gnd: GroundState  # quad-referenced locations 9-14
     blend: BlendState  # blended load reference
     t_loc: float  # time in the current location [s]
+    rb: RobustState  # the robust controller's state (unused by the paper's law)
 
 
 class Setpoint(NamedTuple):
@@ -104,7 +111,7 @@ def companion_init(meas, m_hat0, cc):
     """State at t = 0: automaton in location 1 (9 with ground operations), filters primed."""
     zero = (0.0, 0.0, 0.0)
     if cc.ground.enabled:
-        auto = AutomatonState(go.TU, 0.0, 0.0, 0.0, 0.0, 0.0)
+        auto = AutomatonState(go.TU, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0.0)
         ref = Reference(meas.p_l, zero, zero, go.TU)
         q_d = meas.q
         quat_d = v.mat_to_quat(desired_rotation((0.0, 0.0, 1.0), cc.traj.t))
@@ -117,7 +124,7 @@ def companion_init(meas, m_hat0, cc):
         quat_d = v.mat_to_quat(desired_rotation(force.u, cc.traj.t))
     return CompanionState(auto, m_hat0, deriv3_init(meas.v_l), deriv3_init(q_d), deriv3_init(zero),
                           rotrate_init(quat_d), go.ground_init(meas.p_q, meas.p_l),
-                          blend_init(ref.p, ref.v, ref.a), 0.0)
+                          blend_init(ref.p, ref.v, ref.a), 0.0, robust_init(meas.v_l, m_hat0))
 
 
 @njit
@@ -143,11 +150,12 @@ def _ground_step(st, meas, dt, cc):
                                      cc.traj.start[2], cc.traj.t, lc.m_q, lc.l, lc.g,
                                      dt, cc.ground)
     m_hat = st.m_hat
-    auto = AutomatonState(loc, st.auto.s, st.auto.ds, st.auto.dds, st.auto.h, st.auto.dh)
+    auto = AutomatonState(loc, st.auto.s, st.auto.ds, st.auto.dds, st.auto.h, st.auto.dh, st.auto.leg,
+                          st.auto.t_w)
     blend = st.blend
     if loc == am.LO:  # lift-off: the paper's LO from the load's measured state, m̂ from the lifting force
         s_m, h_m = _along_track(meas.p_l, cc.traj)
-        auto = AutomatonState(am.LO, s_m, 0.0, 0.0, h_m, cc.traj.climb_rate_m_s)
+        auto = AutomatonState(am.LO, s_m, 0.0, 0.0, h_m, cc.traj.climb_rate_m_s, st.auto.leg, 0.0)
         m_hat = min(max((f_vec[2] - lc.m_q * lc.g) / lc.g, lc.m_min), lc.m_max)
         r0 = am.reference(auto, cc.traj)
         blend = blend_init(r0.p, meas.v_l, zero)
@@ -162,7 +170,7 @@ def _ground_step(st, meas, dt, cc):
     accel = deriv3_step(st.accel, meas.v_l, dt, cc.accel_tau_s)
     qd = deriv3_step(st.qd, meas.q, dt, cc.cable_ff_tau_s)
     wcd = deriv3_step(st.wcd, zero, dt, cc.cable_ff_tau_s)
-    new = CompanionState(auto, m_hat, accel, qd, wcd, rd, gnd, blend, t_loc)
+    new = CompanionState(auto, m_hat, accel, qd, wcd, rd, gnd, blend, t_loc, st.rb)
     ref = Reference(meas.p_l, zero, zero, loc)
     return new, Setpoint(quat_d, rd.w, f), Diagnostics(ref, meas.q, f_vec, zero, zero, st.m_hat, True)
 
@@ -180,6 +188,8 @@ def companion_step(st, meas, dt, cc):
     further into the saturation (conditional integration: anti-windup). The paper's
     configuration (no ground operations, no limit) integrates always, as the paper does.
     """
+    if cc.robust.on:
+        return robust_step(st, meas, dt, cc)
     if cc.ground.enabled and _ground_loc(st.auto.loc):
         return _ground_step(st, meas, dt, cc)
     s_m, h_m = _along_track(meas.p_l, cc.traj)
@@ -188,7 +198,7 @@ def companion_step(st, meas, dt, cc):
     gnd = st.gnd
     if (cc.ground.enabled and auto.loc == am.FA_HLZ and t_loc >= cc.ground.settle_time_s
             and h_m <= cc.traj.touchdown_height_m):
-        auto = AutomatonState(go.SL, auto.s, 0.0, 0.0, auto.h, 0.0)
+        auto = AutomatonState(go.SL, auto.s, 0.0, 0.0, auto.h, 0.0, auto.leg, 0.0)
         gnd = go.enter_setdown(st.gnd, meas.p_q, cc.ground)
         t_loc = 0.0
     accel = deriv3_step(st.accel, meas.v_l, dt, cc.accel_tau_s)
@@ -220,5 +230,142 @@ def companion_step(st, meas, dt, cc):
     if (sat > 0 and rate > 0.0) or (sat < 0 and rate < 0.0):
         frozen = True
     m_new = st.m_hat if frozen else mass_update(st.m_hat, rate, dt, cc.load)
-    new = CompanionState(auto, m_new, accel, qd, wcd, rd, gnd, blend, t_loc)
+    new = CompanionState(auto, m_new, accel, qd, wcd, rd, gnd, blend, t_loc, st.rb)
     return new, Setpoint(quat_d, rd.w, f), Diagnostics(ref, q_d, force.u, e_p, e_v, st.m_hat, frozen)
+
+
+# --------------------------------------------------------------------------------------------
+# the `robust` controller (docs/robust-control.md): the paper's law + schedule, integral,
+# limits, tension-based mass estimate, gap tolerance, full-release switch to a quad-only loop
+# --------------------------------------------------------------------------------------------
+@njit
+def _virtual_load(meas, l):
+    """After a full release the laws see a virtual load hanging ``l`` straight below the quad."""
+    return Measurement((meas.p_q[0], meas.p_q[1], meas.p_q[2] - l), meas.v_q, (0.0, 0.0, 1.0),
+                       (0.0, 0.0, 0.0), meas.quat, meas.p_q, meas.v_q, 0.0)
+
+
+@njit
+def _with_rb(st, rb):
+    return CompanionState(st.auto, st.m_hat, st.accel, st.qd, st.wcd, st.rd, st.gnd, st.blend,
+                          st.t_loc, rb)
+
+
+@njit
+def robust_step(st, meas, dt_in, cc):
+    """``companion_step`` of the ``robust`` controller (same inputs, same outputs).
+
+    ``dt_in`` is the real elapsed time since the previous step: the automaton advances by it
+    (the mission clock is real time); integrators and filters step at most ``dt_max``; a period
+    longer than ``dt_gap`` re-primes the derivative filters (no spike from a stale difference)
+    and is counted in ``rb.n_gaps``.
+    """
+    rc, lc = cc.robust, cc.load
+    rb = st.rb
+    dt = clamp_dt(dt_in, rc)
+    gap = dt_in > rc.dt_gap_s
+    n_gaps = rb.n_gaps + (1 if gap else 0)
+    if rb.released:
+        meas = _virtual_load(meas, lc.l)
+    if cc.ground.enabled and _ground_loc(st.auto.loc):
+        if rb.released:  # set-down with no load: the quad lands where it is (straight down), not
+            # ``setdown_offset`` behind a virtual load (ground_ops' goal is behind p_l)
+            off = cc.ground.setdown_offset_m
+            h = cc.traj.t
+            meas = Measurement((meas.p_q[0] + off * h[0], meas.p_q[1] + off * h[1], meas.p_l[2]), meas.v_l,
+                               meas.q, meas.w_c, meas.quat, meas.p_q, meas.v_q, meas.tension_n)
+        new, sp, dg = _ground_step(st, meas, dt, cc)
+        rb2 = RobustState(rb.i_f, rb.d_hat, deriv3_init(meas.v_l), rb.m_peak, 0.0, rb.released, rb.t_rel + dt,
+                          rb.off_p, rb.off_v, n_gaps, rb.n_limited)
+        return _with_rb(new, rb2), sp, dg
+    s_m, h_m = _along_track(meas.p_l, cc.traj)
+    dt_auto = min(dt_in, 1.0) if dt_in > 1e-6 else 1e-6  # the mission clock (NaN: a tick)
+    auto = am.step(st.auto, dt_auto, s_m, h_m, cc.traj)
+    t_loc = st.t_loc + dt if auto.loc == st.auto.loc else 0.0
+    gnd = st.gnd
+    if (cc.ground.enabled and auto.loc == am.FA_HLZ and t_loc >= cc.ground.settle_time_s
+            and h_m <= cc.traj.touchdown_height_m):
+        auto = AutomatonState(go.SL, auto.s, 0.0, 0.0, auto.h, 0.0, auto.leg, 0.0)
+        gnd = go.enter_setdown(st.gnd, meas.p_q, cc.ground)
+        t_loc = 0.0
+    acc_f = rb.acc if not gap else deriv3_init(meas.v_l)
+    acc_f = deriv3_step(acc_f, meas.v_l, dt, rc.accel_tau_s)
+    a_l_g = (acc_f.d[0], acc_f.d[1], acc_f.d[2] + lc.g)
+    accel = deriv3_step(st.accel if not gap else deriv3_init(meas.v_l), meas.v_l, dt, cc.accel_tau_s)
+    a = (accel.d[0], accel.d[1], accel.d[2] + lc.g)
+    blend = st.blend
+    if cc.blend_on:
+        prev = am.reference(st.auto, cc.traj)
+        blend = blend_step(st.blend, prev.p, prev.v, prev.a, dt, cc.blend_omega_rad_s, cc.blend_max_jerk_m_s3)
+        ref = Reference(blend.p, blend.v, blend.a, auto.loc)
+    else:
+        ref = am.reference(auto, cc.traj)
+    a_g = (ref.a[0], ref.a[1], ref.a[2] + lc.g)
+    # eq (35) with scheduled gains and the integral, then the limits (docs §2-§4)
+    e_p = v.sub(meas.p_l, ref.p)
+    e_v = v.sub(meas.v_l, ref.v)
+    k1, k2, ki = scheduled_gains(st.m_hat, rc)
+    mu_d = v.add(v.add(v.scale(-k1, e_p), v.scale(-k2, e_v)), v.axpy(st.m_hat, a_g, v.sub(rb.i_f, rb.d_hat)))
+    mu_d, limited = limit_mu(mu_d, st.m_hat, a_g, lc.m_q, cc.thrust_max_n, lc.g, rc)
+    q_d = desired_cable(mu_d, meas.q)  # eq (21)
+    if cc.accel_from_reference:
+        a = a_g
+    qd0 = st.qd if not gap else deriv3_init(q_d)
+    qd = deriv3_step(qd0, q_d, dt, cc.cable_ff_tau_s)
+    w_cd = v.cross(q_d, qd.d)  # eq (22)
+    wcd = deriv3_step(st.wcd if not gap else deriv3_init(w_cd), w_cd, dt, cc.cable_ff_tau_s)
+    released, t_rel, off_p, off_v = rb.released, rb.t_rel, rb.off_p, rb.off_v
+    if released:  # quad-only loop towards the virtual load's reference + l e3 (docs §6)
+        t_rel = t_rel + dt
+        decay = math.exp(-t_rel / rc.switch_tau_s)
+        p_r = v.add((ref.p[0], ref.p[1], ref.p[2] + lc.l), v.scale(decay, off_p))
+        v_r = v.add(ref.v, v.scale(decay, v.axpy(-1.0 / rc.switch_tau_s, off_p, off_v)))
+        i_acc = go._integrate(gnd.i_acc, v.sub(meas.p_q, p_r), dt, cc.ground)
+        gnd = go.GroundState(gnd.p_ref, gnd.v_ref, gnd.goal, gnd.leg, gnd.f_ramp, gnd.calm_s, i_acc)
+        u = quad_force_ff(meas.p_q, meas.v_q, p_r, v_r, ref.a, i_acc, lc.m_q, lc.g, cc.ground.kp,
+                          cc.ground.kd, cc.ground.max_tilt_rad)
+        q_d = (0.0, 0.0, 1.0)
+    else:
+        u = control_force(meas.q, meas.w_c, a, mu_d, q_d, w_cd, wcd.d, lc).u
+    r_d = desired_rotation(u, cc.traj.t)
+    quat_d = v.mat_to_quat(r_d)
+    rd = rotrate_step(st.rd, quat_d, dt, cc.attitude_ff_tau_s)  # eq (29)
+    f, sat = _clip_thrust(thrust(u, v.quat_to_mat(meas.quat)), cc)
+    # mass estimate: eq (34) + the tension term, conditional integration (anti-windup)
+    rate = mass_rate(ref.a, e_p, e_v, lc)
+    pending = math.isfinite(meas.tension_n) and meas.tension_n < rc.release_tension_n
+    if not released:
+        rate += tension_mass_rate(meas.tension_n, meas.q, a_l_g, st.m_hat, lc.g, rc)
+    frozen = released
+    d_hat = rb.d_hat
+    airborne = True
+    if cc.ground.enabled:
+        airborne = h_m > cc.ground.liftoff_detect_m
+        if not airborne or not go.taut(meas.p_l, meas.p_q, lc.l, cc.ground) or _ground_loc(auto.loc):
+            frozen = True
+    if (sat > 0 and rate > 0.0) or (sat < 0 and rate < 0.0):
+        frozen = True
+    m_new = st.m_hat if frozen else mass_update(st.m_hat, rate, dt, lc)
+    if not (frozen or released or pending):
+        d_hat = dob_step(d_hat, meas.tension_n, meas.q, a_l_g, st.m_hat, dt, lc.g, rc)
+    i_f = rb.i_f
+    if not (frozen or limited or sat != 0 or released or pending):
+        i_f = integral_step(i_f, e_p, ki, dt, st.m_hat, lc.g, rc)
+    m_peak = max(rb.m_peak, m_new) if airborne else rb.m_peak
+    low_s = rb.low_s
+    if not released:
+        tmp = RobustState(i_f, d_hat, acc_f, m_peak, low_s, False, 0.0, off_p, off_v, n_gaps, 0)
+        low_s, now = release_step(tmp, m_new, meas.tension_n, airborne and not _ground_loc(auto.loc), dt, rc)
+        if now:  # switch: the quad reference starts where the quad is (no force step)
+            released = True
+            t_rel = 0.0
+            off_p = v.sub(meas.p_q, (ref.p[0], ref.p[1], ref.p[2] + lc.l))
+            off_v = v.sub(meas.v_q, ref.v)
+            gnd = go.GroundState(gnd.p_ref, gnd.v_ref, gnd.goal, gnd.leg, gnd.f_ramp, gnd.calm_s,
+                                 v.scale(1.0 / lc.m_q, i_f))
+            m_new = 0.0
+            d_hat = (0.0, 0.0, 0.0)
+    rb2 = RobustState(i_f, d_hat, acc_f, m_peak, low_s, released, t_rel, off_p, off_v, n_gaps,
+                      rb.n_limited + (1 if limited else 0))
+    new = CompanionState(auto, m_new, accel, qd, wcd, rd, gnd, blend, t_loc, rb2)
+    return new, Setpoint(quat_d, rd.w, f), Diagnostics(ref, q_d, u, e_p, e_v, st.m_hat, frozen)

@@ -126,10 +126,71 @@ class BlendParams(Params):
     max_jerk_m_s3: float = param(1.0, "m/s^3", gt=0.0, le=1e3, doc="jerk limit of the blended reference")
 
 
+class RobustParams(Params):
+    """The ``robust`` controller (docs/robust-control.md): the paper's law with gains scheduled
+    on the mass estimate, an integral, tilt/thrust limits, a tension-based mass estimate, gap
+    tolerance and a quad-only loop after a full release. Unused by ``controller: paper``."""
+
+    omega_rad_s: float = param(2.4, "rad/s", gt=0.0, le=50.0,
+                               doc="load-loop natural frequency: k1 = m_s w^2, k2 = 2 zeta m_s w "
+                                   "(m_s = max(m_hat, m_floor)); Routh bound w tau < zeta/(1+zeta^2) "
+                                   "with tau = filters.cable_ff_tau_s")
+    damping: float = param(1.0, "-", gt=0.0, le=10.0, doc="zeta of the scheduled load loop")
+    integral_time_s: float | None = param(3.0, "s", gt=0.0, le=1e4,
+                                          doc="ki = k1 / T_i on the load position error (None: no integral)")
+    mass_floor_kg: float = param(0.04, "kg", gt=0.0, le=10.0, doc="m_floor of the gain schedule")
+    integral_max_tilt: float = param(0.5, "-", ge=0.0, le=2.0,
+                                     doc="|horizontal integral| <= this x m_s g")
+    integral_max_z_n: float = param(1.5, "N", ge=0.0, le=100.0,
+                                    doc="|vertical integral| (the quad weight the model misses)")
+    max_tilt_deg: float = param(35.0, "deg", gt=0.0, le=80.0, doc="tilt limit of mu_d, i.e. of q_d (eq 21)")
+    min_lift_frac: float = param(0.3, "-", gt=0.0, le=1.0, doc="mu_d,z >= this x m_s g (cable taut)")
+    thrust_margin: float = param(0.9, "-", gt=0.0, le=1.0,
+                                 doc="|mu_d| + m_q |a_ld + g e3| <= this x the thrust limit")
+    tension_tau_s: float | None = param(0.12, "s", gt=0.0, le=100.0,
+                                        doc="time constant of the mass estimate from the measured "
+                                            "tension (None: not used; eq 34 only)")
+    accel_tau_s: float = param(0.03, "s", ge=0.0, le=1.0,
+                               doc="low-pass of the load acceleration in m = T/|a|")
+    dob_tau_s: float | None = param(0.1, "s", gt=0.0, le=100.0,
+                                    doc="disturbance observer on the load, d = m_hat a - T q "
+                                        "(horizontal, needs the tension; None: off)")
+    release_mass_kg: float = param(0.006, "kg", gt=0.0, le=10.0, doc="full release: m_hat below this ...")
+    release_tension_n: float = param(0.05, "N", gt=0.0, le=100.0, doc="... and the tension below this ...")
+    release_time_s: float = param(0.1, "s", gt=0.0, le=10.0, doc="... for this long")
+    switch_tau_s: float = param(1.0, "s", gt=0.0, le=60.0,
+                                doc="after a release the quad reference's offset decays with this")
+    dt_max_s: float = param(0.05, "s", gt=0.0, le=1.0, doc="largest step of integrators and filters")
+    dt_gap_s: float = param(0.05, "s", gt=0.0, le=10.0,
+                            doc="a control period longer than this re-primes the derivative filters")
+
+
+def check_robust(c: "CompanionParams") -> None:
+    """Routh-Hurwitz bound of the scheduled load loop (docs/robust-control.md §2):
+    ``m s² (τ s + 1)² + k2 s + k1`` with ``k1 = m ω²``, ``k2 = 2 ζ m ω`` is Hurwitz iff
+    ``ζ ω τ < 1`` and ``ω τ < ζ (1 - ζ ω τ)``, τ the cable feed-forward filter; ValueError if not."""
+    r, tau = c.robust, c.filters.cable_ff_tau_s
+    x = r.omega_rad_s * tau
+    if not (r.damping * x < 1.0 and x < r.damping * (1.0 - r.damping * x)):
+        raise ValueError(f"robust.omega_rad_s: {r.omega_rad_s:g} rad/s with damping {r.damping:g} and "
+                         f"filters.cable_ff_tau_s {tau:g} s leaves the load loop unstable "
+                         f"(Routh: omega tau < zeta (1 - zeta omega tau))")
+
+
 class CompanionParams(Params):
     """Everything the companion's control law needs."""
 
     rate_hz: float = param(250.0, "Hz", ge=10.0, le=2000.0, doc="control loop rate")
+    controller: Literal["paper", "robust"] | None = param(
+        None, "-", doc="paper: the paper's law exactly (Sec. 6); robust: docs/robust-control.md; "
+                       "None: robust for plant.model realistic, paper for the paper plant")
+    robust: RobustParams = RobustParams()
+
+    @model_validator(mode="after")
+    def _robust_stable(self) -> "CompanionParams":
+        if self.controller == "robust":
+            check_robust(self)
+        return self
     model: ModelParams = ModelParams()
     gains: GainParams = GainParams()
     estimator: EstimatorParams = EstimatorParams()

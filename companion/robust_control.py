@@ -1,0 +1,228 @@
+"""Pieces of the ``robust`` load controller (docs/robust-control.md), built on the paper's law.
+
+Each function is pure over tuples of floats (numba-compiled by ``longline.base.jit.njit``);
+``companion.controller`` composes them into one step beside the paper's. What they add to the
+geometric law of eqs (17)-(35):
+
+- ``scheduled_gains``: ``k1 = m_s ω²``, ``k2 = 2 ζ m_s ω``, ``ki = k1 / T_i`` with
+  ``m_s = max(m̂, m_floor)``: the load loop's poles no longer move with the load's mass. The
+  bound on ``ω`` comes from Routh-Hurwitz on the linear cable loop
+  ``m s² (τ s + 1)² + k2 s + k1`` (``routh_ok``; docs/robust-control.md §2).
+- ``limit_mu``: the tilt of ``μ_d`` (hence ``q_d``, eq 21) and the thrust it implies are
+  limited; the integral and eq (34) do not integrate while a limit acts (anti-windup).
+- ``integral_step``: a bounded integral of the load position error, added to eq (35).
+- ``tension_mass_rate``: the mass from the cable tension, ``m_l a = T q`` (eq 11/18 with the
+  load's acceleration), through a first-order filter, added to eq (34).
+- ``release_step`` / ``quad_force_ff``: detection of a full release (estimate and tension near
+  zero) and a quad-only position loop that takes over without a step in the force.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from longline.base import vec as v
+from longline.base.filters import Deriv3
+from longline.base.jit import njit
+from longline.base.vec import Vec3
+
+
+class RobustConst(NamedTuple):
+    on: bool  # False: the paper's law (every field below is unused)
+    omega_rad_s: float  # load-loop natural frequency ω
+    zeta: float  # its damping ratio ζ
+    integral_time_s: float  # T_i: ki = k1 / T_i (inf: no integral)
+    m_floor_kg: float  # m_s = max(m̂, m_floor) in the schedule
+    i_max_h_frac: float  # |horizontal integral| ≤ frac · m_s g
+    i_max_z_n: float  # |vertical integral| ≤ this [N]
+    max_tilt_rad: float  # tilt of μ_d (q_d) from the vertical
+    min_lift_frac: float  # μ_d,z ≥ frac · m_s g (the cable stays taut)
+    thrust_margin: float  # |μ_d| + m_q |a_ld + g e3| ≤ margin · thrust_max
+    tension_tau_s: float  # time constant of the tension-based mass estimate (inf: off)
+    accel_tau_s: float  # low-pass of the load acceleration used with the tension
+    dob_tau_s: float  # time constant of the load disturbance observer (inf: off)
+    release_mass_kg: float  # release: m̂ below this ...
+    release_tension_n: float  # ... and tension below this (when measured) ...
+    release_time_s: float  # ... for this long
+    switch_tau_s: float  # quad-only loop: the offset at the switch decays with this
+    dt_max_s: float  # integrators and filters never step further than this
+    dt_gap_s: float  # a period longer than this re-primes the derivative filters
+
+
+class RobustState(NamedTuple):
+    i_f: Vec3  # integral force added to μ_d [N]
+    d_hat: Vec3  # estimated external (drag) force on the load [N], horizontal
+    acc: Deriv3  # filtered d(v_l)/dt for the tension-based estimate
+    m_peak: float  # largest estimate seen in flight (a release needs one first)
+    low_s: float  # time the release condition has held [s]
+    released: bool  # quad-only mode
+    t_rel: float  # time since the switch [s]
+    off_p: Vec3  # quad-reference offset at the switch [m]
+    off_v: Vec3  # its velocity [m/s]
+    n_gaps: int  # control periods longer than dt_gap (late or missed ones)
+    n_limited: int  # steps in which a limit of μ_d acted
+
+
+ROBUST_OFF = RobustConst(False, 2.4, 1.0, math.inf, 0.02, 0.5, 1.5, 0.6, 0.3, 0.9, math.inf,
+                         0.05, math.inf, 0.005, 0.03, 0.2, 1.0, 0.05, 0.05)
+
+
+@njit
+def robust_init(v_l, m_hat0):
+    z = (0.0, 0.0, 0.0)
+    return RobustState(z, z, Deriv3(v_l, z), m_hat0, 0.0, False, 0.0, z, z, 0, 0)
+
+
+@njit
+def clamp_dt(dt, rc):
+    """The step the integrators and filters take: positive, at most ``dt_max`` (a long gap is
+    not integrated as one huge Euler step)."""
+    if not (dt > 1e-6):  # also NaN
+        return 1e-6
+    return min(dt, rc.dt_max_s)
+
+
+@njit
+def scheduled_gains(m_hat, rc):
+    """``(k1, k2, ki)`` scheduled on the mass estimate (docs/robust-control.md §2)."""
+    m_s = max(m_hat, rc.m_floor_kg)
+    k1 = m_s * rc.omega_rad_s * rc.omega_rad_s
+    k2 = 2.0 * rc.zeta * m_s * rc.omega_rad_s
+    ki = 0.0 if rc.integral_time_s == math.inf else k1 / rc.integral_time_s
+    return k1, k2, ki
+
+
+def routh_ok(m: float, tau: float, k1: float, k2: float, ki: float = 0.0) -> bool:
+    """Is ``m s³ (τ s + 1)² + k2 s² + k1 s + ki`` (``ki = 0``: ``m s² (τs+1)² + k2 s + k1``)
+    Hurwitz? Routh-Hurwitz conditions of docs/robust-control.md §2 (plain Python: a check)."""
+    if ki == 0.0:  # quartic m τ² s⁴ + 2mτ s³ + m s² + k2 s + k1
+        return k2 < 2.0 * m / tau and k1 < k2 * (2.0 * m - tau * k2) / (4.0 * m * tau) and k1 > 0
+    import numpy as np
+
+    roots = np.roots([m * tau * tau, 2.0 * m * tau, m, k2, k1, ki])
+    return bool(np.all(roots.real < 0.0))
+
+
+@njit
+def limit_mu(mu_d, m_hat, a_g, m_q, thrust_max, g, rc):
+    """Tilt and thrust limits on ``μ_d`` (eq 35); returns ``(μ_d, limited)``.
+
+    The tilt of ``q_d = μ_d/|μ_d|`` from the vertical is kept within ``max_tilt`` and the
+    vertical part above ``min_lift_frac · m_s g``; the thrust the law will ask for,
+    ``≈ |μ_d| + m_q |a_ld + g e3|`` (eqs 17, 32 at q = q_d), within ``margin · thrust_max``."""
+    m_s = max(m_hat, rc.m_floor_kg)
+    limited = False
+    x, y, z = mu_d
+    z_min = rc.min_lift_frac * m_s * g
+    if z < z_min:
+        z = z_min
+        limited = True
+    h = math.hypot(x, y)
+    h_max = z * math.tan(rc.max_tilt_rad)
+    if h > h_max:
+        x, y = x * h_max / h, y * h_max / h
+        limited = True
+    mu = (x, y, z)
+    if thrust_max != math.inf:
+        room = rc.thrust_margin * thrust_max - m_q * v.norm(a_g)
+        n = v.norm(mu)
+        if room > z_min and n > room:
+            mu = v.scale(room / n, mu)
+            limited = True
+    return mu, limited
+
+
+@njit
+def integral_step(i_f, e_p, ki, dt, m_hat, g, rc):
+    """``i_f ← i_f - ki e_p dt``, bounded: horizontally to ``i_max_h_frac · m_s g`` (a tilt of
+    q_d of about that many radians), vertically to ``i_max_z_n`` (the quad's weight the model
+    misses)."""
+    m_s = max(m_hat, rc.m_floor_kg)
+    i = v.axpy(-ki * dt, e_p, i_f)
+    h_max = rc.i_max_h_frac * m_s * g
+    h = math.hypot(i[0], i[1])
+    x, y = i[0], i[1]
+    if h > h_max:
+        x, y = x * h_max / h, y * h_max / h
+    return (x, y, min(rc.i_max_z_n, max(-rc.i_max_z_n, i[2])))
+
+
+@njit
+def tension_mass_rate(tension_n, q, a_l_g, m_hat, g, rc):
+    """``(m_T - m̂)/τ_T`` with ``m_T = T q_z / (p̈_l,z + g)``: the vertical part of
+    ``m_l (p̈_l + g e3) = T q + d`` (eq 11 with an external force ``d`` on the load, mostly
+    horizontal drag); 0 when no tension is measured. The vertical acceleration is floored at
+    0.3 g (a load in free fall says nothing)."""
+    if not math.isfinite(tension_n) or rc.tension_tau_s == math.inf:
+        return 0.0
+    a = max(a_l_g[2], 0.3 * g)
+    return (max(tension_n, 0.0) * q[2] / a - m_hat) / rc.tension_tau_s
+
+
+@njit
+def dob_step(d_hat, tension_n, q, a_l_g, m_hat, dt, g, rc):
+    """Disturbance observer on the load (horizontal): ``d = m̂ (p̈_l + g e3) - T q`` low-passed
+    with ``dob_tau``, bounded by ``i_max_h_frac · m_s g``; unchanged when no tension is measured."""
+    if not math.isfinite(tension_n) or rc.dob_tau_s == math.inf:
+        return d_hat
+    raw = v.sub(v.scale(m_hat, a_l_g), v.scale(max(tension_n, 0.0), q))
+    al = 1.0 - math.exp(-dt / rc.dob_tau_s)
+    x = d_hat[0] + al * (raw[0] - d_hat[0])
+    y = d_hat[1] + al * (raw[1] - d_hat[1])
+    h_max = rc.i_max_h_frac * max(m_hat, rc.m_floor_kg) * g
+    h = math.hypot(x, y)
+    if h > h_max:
+        x, y = x * h_max / h, y * h_max / h
+    return (x, y, 0.0)
+
+
+@njit
+def release_step(st, m_hat, tension_n, airborne, dt, rc):
+    """Full-release detector: ``(low_s, released_now)``. The condition (after the estimate has
+    once been above three times ``release_mass``) is ``T < release_tension`` when a tension is
+    measured, else ``m̂ < release_mass``; it must hold for ``release_time``."""
+    if math.isfinite(tension_n):  # the tension says it directly
+        cond = airborne and tension_n < rc.release_tension_n and st.m_peak >= 3.0 * rc.release_mass_kg
+    else:
+        cond = airborne and m_hat < rc.release_mass_kg and st.m_peak >= 3.0 * rc.release_mass_kg
+    low = st.low_s + dt if cond else 0.0
+    return low, low >= rc.release_time_s
+
+
+@njit
+def quad_force_ff(p_q, v_q, p_ref, v_ref, a_ref, i_acc, m_q, g, kp, kd, max_tilt):
+    """Quad-only position loop after a release: ``F = m_q (a_r + g e3 - kp e - kd ė + i)``
+    (the loop of ``companion.ground_ops`` with the reference's acceleration fed forward),
+    tilt limited."""
+    e = v.sub(p_q, p_ref)
+    ev = v.sub(v_q, v_ref)
+    acc = v.add(v.add(v.scale(-kp, e), v.scale(-kd, ev)), v.add(i_acc, a_ref))
+    f = v.add(v.scale(m_q, acc), (0.0, 0.0, m_q * g))
+    fz = max(f[2], 0.05 * m_q * g)
+    h = math.hypot(f[0], f[1])
+    h_max = fz * math.tan(max_tilt)
+    if h > h_max:
+        return (f[0] * h_max / h, f[1] * h_max / h, fz)
+    return (f[0], f[1], fz)
+
+
+def robust_const(c, realistic: bool) -> RobustConst:
+    """The compiled constants from ``CompanionParams`` ``c``; ``controller: None`` means robust
+    exactly for the realistic plant. Raises ValueError (Routh bound) for an unstable tuning."""
+    from companion.params import check_robust
+
+    choice = c.controller or ("robust" if realistic else "paper")
+    if choice == "paper":
+        return ROBUST_OFF
+    check_robust(c)
+    r = c.robust
+    inf = math.inf
+    return RobustConst(True, r.omega_rad_s, r.damping,
+                       inf if r.integral_time_s is None else r.integral_time_s, r.mass_floor_kg,
+                       r.integral_max_tilt, r.integral_max_z_n, math.radians(r.max_tilt_deg),
+                       r.min_lift_frac, r.thrust_margin,
+                       inf if r.tension_tau_s is None else r.tension_tau_s, r.accel_tau_s,
+                       inf if r.dob_tau_s is None else r.dob_tau_s,
+                       r.release_mass_kg, r.release_tension_n, r.release_time_s, r.switch_tau_s,
+                       r.dt_max_s, r.dt_gap_s)

@@ -1,0 +1,153 @@
+"""The ``robust`` controller (docs/robust-control.md): Routh bound, closed loop in process on the
+realistic plant (wind, light load, partial and full release), gap tolerance, and the paper's
+law untouched when ``controller: paper`` (or the default on the paper plant)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from companion.controller import Measurement, companion_init, companion_step
+from companion.params import CompanionParams
+from companion.robust_control import routh_ok, scheduled_gains
+from longline.records import columns as C
+from longline.records.summary import summarize
+from longline.sim.run import run
+from mission.compile import companion_const
+from mission.examples import EXAMPLES
+from mission.schema import load_mission, parse_mission, read_mapping
+
+COL = {n: i for i, n in enumerate(C.COLUMNS)}
+
+
+def _mission(name: str, **over):
+    data = read_mapping(EXAMPLES / name)
+    for path, val in over.items():
+        node = data
+        *head, last = path.split("__")
+        for k in head:
+            node = node.setdefault(k, {})
+        node[last] = val
+    return parse_mission(data, name)
+
+
+def _fly(m):
+    r = run(m)
+    return r, summarize(r)
+
+
+# ------------------------------------------------------------------------------------- Routh
+def test_routh_bound_explains_the_paper_laws_lightest_load():
+    tau = 0.10  # filters.cable_ff_tau_s
+    assert routh_ok(0.085, tau, 0.5, 0.9)  # the paper's gains at its loads
+    assert routh_ok(0.055, tau, 0.5, 0.9)
+    assert not routh_ok(0.045, tau, 0.5, 0.9)  # k2 < 2 m / tau fails at and below 0.045 kg
+    assert not routh_ok(0.02, tau, 0.5, 0.9)
+
+
+@pytest.mark.parametrize("m", [0.02, 0.045, 0.1, 0.3])
+def test_scheduled_gains_are_inside_the_bound_at_every_mass(m):
+    c = companion_const(_mission("paper-mass-realistic.yaml"))
+    rc = c.robust
+    assert rc.on
+    k1, k2, ki = scheduled_gains(m, rc)
+    assert routh_ok(max(m, rc.m_floor_kg), c.cable_ff_tau_s, k1, k2, ki)
+    # an estimate twice the truth (a light load under the schedule's floor) is still stable
+    assert routh_ok(m, c.cable_ff_tau_s, k1, k2)
+
+
+def test_unstable_robust_tuning_is_refused():
+    with pytest.raises(ValueError, match="omega"):
+        CompanionParams.model_validate({"controller": "robust", "robust": {"omega_rad_s": 8.0}})
+
+
+# ------------------------------------------------------------------- the paper law unchanged
+def test_paper_plant_default_is_the_paper_law_bit_for_bit():
+    base = load_mission(EXAMPLES / "paper-mass.yaml")
+    assert not companion_const(base).robust.on
+    explicit = _mission("paper-mass.yaml", companion__controller="paper")
+    a, b = run(base).log, run(explicit).log
+    assert a.shape == b.shape and np.array_equal(a, b, equal_nan=True)  # NaN: rotor columns
+
+
+def test_realistic_default_is_robust_and_paper_selectable():
+    assert companion_const(load_mission(EXAMPLES / "paper-mass-realistic.yaml")).robust.on
+    assert not companion_const(_mission("paper-mass-realistic.yaml", companion__controller="paper")).robust.on
+
+
+# ------------------------------------------------------------ closed loop, realistic plant
+def test_partial_release_mass_back_fast_and_lands():
+    r, s = _fly(load_mission(EXAMPLES / "paper-mass-realistic.yaml"))
+    assert s["status"] == "completed" and s["stable"] and s["quad_landed_disarmed"]
+    assert s["landing_error_m"] < 0.05 and s["rotors_within_limits"]
+    L = r.log
+    k = r.event_steps[0] + 1
+    mt, mh = L[k:, COL["mass_true_kg"]], L[k:, COL["mass_est_kg"]]
+    bad = np.nonzero(np.abs(mh - mt) > 0.05 * mt)[0]
+    back_s = (bad[-1] + 1) * (L[1, 0] - L[0, 0]) if len(bad) else 0.0
+    assert back_s <= 0.5  # simulated seconds after the drop (paper law: > 3 s here)
+
+
+@pytest.mark.parametrize("mass, events", [(0.02, []),
+                                          (0.085, [{"at_load_along_m": 3.0, "mass_change_kg": -0.02},
+                                                   {"at_load_along_m": 6.0, "mass_change_kg": -0.02}])])
+def test_light_loads_stay_stable(mass, events):
+    _, s = _fly(_mission("paper-mass-realistic.yaml", vehicle__load_mass_kg=mass, events=events))
+    assert s["status"] == "completed" and s["stable"], s
+    assert s["max_load_pos_err_m"] < 0.1 and s["max_psi_q"] < 0.01
+    assert s["landing_error_m"] < 0.05
+
+
+def test_light_loads_on_the_paper_plant_stay_stable():
+    _, s = _fly(_mission("paper-mass.yaml", companion__controller="robust", vehicle__load_mass_kg=0.02,
+                         events=[]))
+    assert s["status"] == "completed" and s["stable"] and s["max_psi_q"] < 0.01
+
+
+def test_wind_5_m_s_with_gusts_lands():
+    m = _mission("robustness.yaml", betas__cruise_speed_m_s=2.0, plant__wind__mean_speed_m_s=5.0,
+                 plant__wind__turbulence_sigma_m_s=1.0)
+    _, s = _fly(m)
+    assert s["status"] == "completed" and s["stable"] and s["quad_landed_disarmed"]
+    assert s["landing_error_m"] < 0.10 and s["rotors_within_limits"]
+
+
+def test_full_release_switches_to_the_quad_loop_and_lands():
+    m = _mission("paper-mass-realistic.yaml",
+                 events=[{"at_load_along_m": 5.0, "mass_change_kg": -0.0849999}])  # leaves 1e-7 kg
+    r, s = _fly(m)
+    assert s["status"] == "completed" and s["quad_landed_disarmed"], s
+    assert s["mass_final_estimate_kg"] == 0.0  # released: quad-only
+    assert s["rotors_within_limits"] and s["min_body_z_m"] > -0.01
+    L = r.log
+    k = r.event_steps[0] + 1
+    f = L[k:, COL["thrust_n"]]
+    assert np.all(np.isfinite(f)) and np.max(f) < 0.9 * 4 * m.plant.rotors.max_thrust_per_rotor_n
+    # no thrust drop that would drop the quad: it stays above the cable length of ground until set-down
+    airborne = L[k:, COL["location"]] < 9
+    assert np.min(L[k:, COL["quad_z_m"]][airborne]) > 0.5
+
+
+# ----------------------------------------------------------------------------- late periods
+def test_long_gap_does_not_blow_up():
+    m = load_mission(EXAMPLES / "paper-mass-realistic.yaml")
+    cc = companion_const(m)
+    z = (0.0, 0.0, 0.0)
+    quat = (1.0, 0.0, 0.0, 0.0)
+    l = m.vehicle.cable_length_m
+
+    def meas(x):
+        return Measurement((x, 0.0, 0.6), (0.3, 0.0, 0.0), (0.0, 0.0, 1.0), z, quat, (x, 0.0, 0.6 + l),
+                           (0.3, 0.0, 0.0), 0.085 * 9.81)
+
+    st = companion_init(meas(0.0), 0.085, cc)
+    st, sp, dg = companion_step(st, meas(0.0), 0.004, cc)
+    n0 = st.rb.n_gaps
+    for dt in (0.004, 0.004, 2.0, 0.004, 0.3, 0.004, math.nan):
+        st, sp, dg = companion_step(st, meas(0.0), dt, cc)
+        assert all(math.isfinite(x) for x in sp.quat_d + sp.w_qd) and math.isfinite(sp.thrust_n)
+        assert 0.0 <= sp.thrust_n <= cc.thrust_max_n
+        assert math.isfinite(st.m_hat)
+    assert st.rb.n_gaps == n0 + 2
