@@ -43,7 +43,7 @@ from longline.base import vec as v
 from longline.base.jit import njit
 from longline.base.rng import RngState, rng_init, rng_normal3
 from longline.base.vec import Quat, Vec3
-from companion.cable_state import cable_state
+from longline.base.cable import cable_state
 from sitl_plant.payload import M_MIN_KG, detached  # a load of mass 0 is detached (full release)
 
 M_DRAG_KG = 1e-6  # below this load mass the load has no drag (it would be stiff)
@@ -422,7 +422,7 @@ def measurement_of(r):
     """``(p_l, v_l, q, w_c, quat)`` as the companion uses them, from (possibly noisy) readings:
     ``q = (p_q - p_l)/|p_q - p_l|``, ``w_c = q × (v_q - v_l)/|p_q - p_l|`` — the paper model's
     definitions (``p_q = p_l + l q``, ``q̇ = ω_c × q``, ``ω_c ⊥ q``) with |d| in place of l: the one
-    cable-state rule of the companion too (``companion.cable_state``)."""
+    cable-state rule of the companion too (``longline.base.cable``)."""
     _ok, q, w_c = cable_state(r.p_l, r.v_l, r.p_q, r.v_q)  # q = e3, w_c = 0 if the bodies coincide
     return r.p_l, r.v_l, q, w_c, r.quat
 

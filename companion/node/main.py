@@ -60,7 +60,7 @@ def warm_up() -> None:
     plant, no simulator."""
     import math
 
-    from companion.cable_state import cable_propagate_to
+    from longline.base.cable import cable_propagate_to
     from companion.controller import companion_init, companion_step
     from companion.node.measure import PROPAGATE_STEP_US, cable_measurement
     from companion.node.record import companion_row

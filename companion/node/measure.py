@@ -1,7 +1,7 @@
 """The law's measurement from what the autopilot (and a load tracker) report.
 
 With a load source at the control rate the load report is as fresh as the quad's: the cable
-state comes from the two bodies' positions and velocities (``companion.cable_state``). With a
+state comes from the two bodies' positions and velocities (``longline.base.cable``). With a
 low-rate one (ArduPilot's payload at 10 Hz, a Zenoh key, ODOMETRY asked for below the control
 rate) the cable is estimated between reports: from the last report's cable direction and rate
 (against the quad state of the same instant) the cable equation ω̇_c = q × u / (m_q l) (eq 12)
@@ -26,7 +26,7 @@ from typing import Any
 import math
 
 from companion import cable_estimator as ce
-from companion.cable_state import cable_propagate_to, cable_state
+from longline.base.cable import cable_propagate_to, cable_state
 from companion.controller import Measurement
 from companion.estimator_params import CableEstimatorParams, est_const
 from longline.base import vec as v
