@@ -3,9 +3,8 @@
 No test module imports another: what several of them need is here (fixtures) or in the harness
 (plain functions: ``wait_until``, ``tail``, ``run_longline``, ``connect_plant`` ...).
 
-Markers (registered here; the same lines can go to ``[tool.pytest.ini_options] markers`` in
-pyproject.toml): ``slow`` marks tests that fly processes, SITL, Docker or a browser, so that
-``pytest -m "not slow"`` is the quick subset.
+Markers (declared in pyproject.toml): ``slow`` marks tests that fly processes, SITL, Docker or a
+browser, so that ``pytest -m "not slow"`` is the quick subset; ``browser`` the headless-Chromium test.
 """
 
 from __future__ import annotations
@@ -22,16 +21,6 @@ from longline.tools import harness  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "mission" / "examples"
-
-MARKERS = ("slow: flies processes (plant, companion, router), SITL, Docker or a browser; "
-           'deselect with -m "not slow"',
-           "browser: drives a real web browser (tests/test_webmonitor_browser.py)")
-
-
-def pytest_configure(config: pytest.Config) -> None:
-    for line in MARKERS:
-        config.addinivalue_line("markers", line)
-
 
 @pytest.fixture
 def vehicle(request: pytest.FixtureRequest) -> str:
