@@ -17,7 +17,7 @@ import sys
 
 import typer
 
-from longline.cli import companion_cmds, plant_cmds, sim_cmds, tools_cmds, zenoh_cmds
+from longline.cli import companion_cmds, log_cmds, plant_cmds, sim_cmds, tools_cmds, zenoh_cmds
 from longline.cli.common import EXIT_BAD_INPUT, EXIT_FLIGHT_FAILED, EXIT_OK, VersionFlag, err, out  # noqa: F401
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
@@ -31,7 +31,7 @@ def _root(version: VersionFlag = False) -> None:
 
 for _name, _fn in (
     (None, sim_cmds.sim), (None, sim_cmds.sweep), (None, sim_cmds.bench), (None, sim_cmds.validate),
-    (None, sim_cmds.params),
+    (None, sim_cmds.params), (None, log_cmds.log),
     (None, plant_cmds.plant),
     (None, companion_cmds.companion), (None, companion_cmds.fly),
     (None, zenoh_cmds.cmd), (None, zenoh_cmds.monitor), (None, zenoh_cmds.router),

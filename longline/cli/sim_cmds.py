@@ -156,6 +156,13 @@ def validate(mission: Annotated[Path, typer.Argument(help="mission file to check
                                                                 if m.geofence else "")))
     out.print(f"{escape(str(mission))}: ok — {escape(m.name)}, {m.phases}, {m.distance_m:.2f} m, planned "
               f"{p.duration_s:.1f} s through " + " → ".join(f"{k} {LOCATION_NAMES.get(k, k)}" for k in p.locations))
+    st = m.start  # issue 16 item 3: where a companion flies it from (docs/companion.md "Many flights per stack")
+    absolute = m.placement == "absolute" or m.geofence is not None
+    out.print(escape(f"placement: {'absolute' if absolute else 'relative'} — " + (
+        f"a companion flies it only with the load within 0.5 m of start ({st.x_m:g}, {st.y_m:g})"
+        + (" (it has a geofence)" if m.geofence is not None and m.placement != "absolute" else "") if absolute else
+        f"a companion flies it from where the load rests (translated there when that is over 0.5 m from "
+        f"start ({st.x_m:g}, {st.y_m:g}))")))
 
 
 def _nested_model(ann):

@@ -130,11 +130,22 @@ def monitor(
     record: Annotated[Optional[Path], typer.Option(help="write every telemetry/state sample to this CSV")] = None,
     duration_s: Annotated[Optional[float], typer.Option(min=0.0, help="stop after this many seconds")] = None,
     timeout_s: Annotated[float, typer.Option(min=0.1, max=3600.0, help="wait this long for the companion")] = 10.0,
+    web: Annotated[bool, typer.Option("--web", help="serve the live web monitor instead (docs/webmonitor.md): every vehicle on the bus, --vehicle preselected; the buttons go through the router's access control")] = False,
+    port: Annotated[int, typer.Option(min=1, max=65535, help="--web: the page's TCP port")] = 8765,
+    host: Annotated[str, typer.Option(help="--web: listen on this address (the page has no login of its own: keep 127.0.0.1)")] = "127.0.0.1",
 ) -> None:
     """Live dashboard of a vehicle: phase, mode, location, load and quad, mass estimate vs true,
     cable tension and angle, load error, link health, the last events (fits 80x24; Ctrl-C to
-    stop). Exit 0, or 3 when no companion answers for the vehicle within --timeout-s."""
+    stop). Exit 0, or 3 when no companion answers for the vehicle within --timeout-s. With
+    --web: a page on http://HOST:PORT/ (3-D view, location timeline, mass, tension, link health,
+    start / release / land / abort) until Ctrl-C or --duration-s."""
     import time
+
+    if web:
+        from longline.cli.web_cmds import serve
+
+        serve(vehicle, _zenoh_args(zenoh, zenoh_config, zenoh_credentials), host, port, duration_s)
+        return
 
     from rich.console import Console
     from rich.live import Live

@@ -86,9 +86,12 @@ def request(vehicle: str, what: str, payload: str, endpoint: str | None = None,
 def monitor(vehicle: str, on_state: Callable[[dict], None], on_event: Callable[[dict], None],
             endpoint: str | None = None, config_file: Path | None = None,
             duration_s: float | None = None, record: Path | None = None,
-            stop: Callable[[], bool] = lambda: False, credentials: Path | None = None) -> int:
+            stop: Callable[[], bool] = lambda: False, credentials: Path | None = None,
+            wait_s: float | None = 10.0) -> int:
     """Subscribe to the vehicle's telemetry until ``duration_s`` or ``stop()``; returns the
-    number of state samples. ``record`` writes them as CSV (one column per field)."""
+    number of state samples. ``record`` writes them as CSV (one column per field). With
+    ``wait_s`` the vehicle's liveliness token must answer within that time (else
+    :class:`NoVehicle`, as for ``request``); ``duration_s`` counts from then."""
     import queue
 
     q: queue.Queue = queue.Queue()
@@ -100,6 +103,13 @@ def monitor(vehicle: str, on_state: Callable[[dict], None], on_event: Callable[[
                                      lambda smp: q.put(("state", smp.payload.to_string()))),
                 s.declare_subscriber(f"longline/{vehicle}/telemetry/event",
                                      lambda smp: q.put(("event", smp.payload.to_string())))]
+        if wait_s is not None:
+            try:
+                wait_for_vehicle(s, vehicle, wait_s)
+            except NoVehicle:
+                for sub in subs:
+                    sub.undeclare()
+                raise
         t_end = None if duration_s is None else time.monotonic() + duration_s
         try:
             while not stop() and (t_end is None or time.monotonic() < t_end):
@@ -118,6 +128,7 @@ def monitor(vehicle: str, on_state: Callable[[dict], None], on_event: Callable[[
                 on_state(data)
                 if record is not None:
                     if writer is None:
+                        Path(record).parent.mkdir(parents=True, exist_ok=True)
                         fh = open(record, "w", newline="")
                         writer = csv.DictWriter(fh, fieldnames=list(data), extrasaction="ignore")
                         writer.writeheader()
