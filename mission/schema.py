@@ -33,7 +33,7 @@ class MissionError(ValueError):
 
 
 class PointM(Params):
-    """A point in the world frame (x forward, y left, z up) [m]."""
+    """A point in the world frame (NWU: x north, y west, z up) [m]."""
 
     x_m: float = param(0.0, "m", ge=-1e5, le=1e5)
     y_m: float = param(0.0, "m", ge=-1e5, le=1e5)
@@ -46,14 +46,219 @@ class MassEvent(Params):
     at_time_s: float | None = param(None, "s", ge=0.0, doc="trigger: simulation time")
     at_load_along_m: float | None = param(None, "m", doc="trigger: load's along-track position "
                                                           "(the paper: x = 5 m)")
-    mass_change_kg: float = param(-0.02, "kg", ge=-100.0, le=100.0,
-                                  doc="added to the true load mass (negative: a drop)")
+    mass_change_kg: float = param(..., "kg", ge=-100.0, le=100.0,  # required: no silent 0.02 kg (issue 16)
+                                  doc="added to the true load mass (negative: a drop); required")
 
     @model_validator(mode="after")
     def _one_trigger(self) -> "MassEvent":
         if (self.at_time_s is None) == (self.at_load_along_m is None):
             raise ValueError("give exactly one of at_time_s or at_load_along_m")
         return self
+
+
+# --- multi-leg route (issue 14 item 3; docs/automaton.md, "Multi-leg routes") ---------------
+class WaypointSpec(Params):
+    """An intermediate waypoint of a multi-leg route: where the load stops (stop-and-go) at its
+    cruise height, horizontal position in the world frame (NWU) [m]."""
+
+    x_m: float = param(0.0, "m", ge=-1e5, le=1e5)
+    y_m: float = param(0.0, "m", ge=-1e5, le=1e5)
+    speed_m_s: float | None = param(None, "m/s", gt=0.0, le=20.0,
+                                    doc="cruise speed of the leg to this waypoint (None: betas.cruise_speed_m_s)")
+    hold_s: float = param(0.0, "s", ge=0.0, le=3600.0, doc="hover at the waypoint, then release / place")
+    release_kg: float | Literal["all"] | None = param(
+        None, "kg", doc="load released after the hold: kg, or all (the whole load; realistic plant); None: none")
+    place: bool = param(False, "-", doc="payload place: after the hold descend until the load touches "
+                                        "down, rest, release, climb back (the paper's LO)")
+    place_rest_s: float = param(1.0, "s", ge=0.0, le=600.0, doc="time the placed load rests before "
+                                                                 "the release and the climb")
+    settle_s: float = param(3.0, "s", ge=0.0, le=600.0, doc="hover after a release (not a place) "
+                                                             "before the next leg: the mass estimate converges")
+
+    @model_validator(mode="after")
+    def _release(self) -> "WaypointSpec":
+        r = self.release_kg
+        if r is not None and r != "all" and not (0.0 < r <= 100.0):
+            raise ValueError("release_kg: a mass in (0, 100] kg, all, or null")
+        return self
+
+
+class RouteSpec(Params):
+    """A multi-leg route: ``start → waypoints… → landing_point``, every leg flown stop-and-go."""
+
+    waypoints: list[WaypointSpec] = Field(min_length=1, max_length=100, description="intermediate "
+                                          "waypoints in flight order", json_schema_extra={"unit": "-"})
+    landing_speed_m_s: float | None = param(None, "m/s", gt=0.0, le=20.0,
+                                            doc="cruise speed of the last leg (None: betas.cruise_speed_m_s)")
+
+
+def _route_check(m: "Mission") -> None:
+    """The route's own rules (called by ``Mission._feasible``): a full mission, legs ≥ 0.05 m,
+    a whole-load release only on the realistic plant and only at the last release."""
+    rt = m.route
+    if rt is None:
+        return
+    if m.phases != "full":
+        raise ValueError("route: a multi-leg route needs phases: full")
+    try:
+        m.route_legs  # noqa: B018 - builds the table (leg lengths, speeds)
+    except ValueError as err:
+        raise ValueError(f"route.waypoints: {err} (the last leg ends at landing_point)") from None
+    for i, w in enumerate(rt.waypoints):
+        if w.release_kg == "all" and full_release_refusal(m) is not None:
+            raise ValueError(f"route.waypoints.{i}.release_kg: all (a whole-load release): "
+                             f"{full_release_refusal(m)}")
+        if w.release_kg == "all" and any(v.release_kg is not None for v in rt.waypoints[i + 1:]):
+            raise ValueError(f"route.waypoints.{i}.release_kg: nothing is left to release after all")
+
+
+EV_WAYPOINT_KIND = 2  # longline.sim.kernel.EV_WAYPOINT: fires when the automaton's leg > value - 1
+# --- end of the multi-leg route block ---------------------------------------------------------
+
+
+# --- geofence (issue 14 item 5; docs/mission-protocol.md, "Geofence in flight") ---------------
+class XYM(Params):
+    """A horizontal point in the world frame (NWU) [m]."""
+
+    x_m: float = param(0.0, "m", ge=-1e5, le=1e5)
+    y_m: float = param(0.0, "m", ge=-1e5, le=1e5)
+
+
+class FenceZoneSpec(Params):
+    """One fence zone in the world frame: a polygon (``polygon``, ≥ 3 vertices) or a circle
+    (``center`` and ``radius_m``)."""
+
+    inclusion: bool = param(True, "-", doc="True: the load must stay inside; False: it must stay out")
+    polygon: list[XYM] | None = param(None, "m", doc="vertices in order (not closed)")
+    center: XYM | None = param(None, "m", doc="circle centre")
+    radius_m: float | None = param(None, "m", gt=0.0, le=1e6, doc="circle radius")
+
+    @model_validator(mode="after")
+    def _shape(self) -> "FenceZoneSpec":
+        if (self.polygon is None) == (self.center is None) or (self.center is None) != (self.radius_m is None):
+            raise ValueError("give either polygon (≥ 3 vertices) or center and radius_m")
+        if self.polygon is not None and len(self.polygon) < 3:
+            raise ValueError("polygon: at least 3 vertices")
+        return self
+
+
+class GeofenceSpec(Params):
+    """The mission's geofence (a QGroundControl plan's ``geoFence``, in the world frame): the
+    route (start → waypoints → landing point) must stay inside every inclusion zone and clear
+    of every exclusion zone by ``margin_m`` (checked on upload and start); in flight the
+    companion aborts (hold, then land) when the load leaves the inclusion fence."""
+
+    zones: list[FenceZoneSpec] = Field(min_length=1, max_length=1000, description="fence zones",
+                                       json_schema_extra={"unit": "-"})
+    margin_m: float = param(0.0, "m", ge=0.0, le=1e3, doc="clearance the planned route must keep")
+
+    def local(self):
+        """As ``mission.geofence.LocalFence`` (one inclusion group)."""
+        from mission.geofence import LocalCircle, LocalFence, LocalPolygon
+
+        polys = tuple(LocalPolygon(tuple((v.x_m, v.y_m) for v in z.polygon), z.inclusion)
+                      for z in self.zones if z.polygon is not None)
+        circles = tuple(LocalCircle((z.center.x_m, z.center.y_m), z.radius_m, z.inclusion)
+                        for z in self.zones if z.center is not None)
+        return LocalFence(polys, circles)
+
+
+def _fence_check(m: "Mission") -> None:
+    if m.geofence is None:
+        return
+    from mission.geofence import check_path
+
+    s, lp = m.start, m.landing
+    pts = [(s.x_m, s.y_m)] + [(w.x_m, w.y_m) for w in (m.route.waypoints if m.route else [])] + [(lp.x_m, lp.y_m)]
+    why = check_path(m.geofence.local(), pts, m.geofence.margin_m)
+    if why is not None:
+        raise ValueError(f"geofence: the route is refused: {why}")
+# --- end of the geofence block ----------------------------------------------------------------
+
+
+# --- the flyable-mass rule (issues 12 item 3, 16 items 1-2): ONE rule for validate, sim, fly and
+# the companion's release-load check. A load mass left by drops must be above the controller's
+# floor, or exactly 0 (a full release: realistic plant, robust controller). docs/robust-control.md
+FULL_RELEASE_KG = 1e-9  # a remaining load at or below this is a full release (the plant: 0 kg)
+FLOOR_MARGIN = 1.1  # the floor is the linear (Routh) bound + 10 %: the nonlinear loop needs it
+
+
+def controller_of(m: "Mission") -> str:
+    """The controller flown: ``companion.controller``, None: robust on the realistic plant."""
+    return m.companion.controller or ("robust" if m.realistic else "paper")
+
+
+def min_flyable_mass(m: "Mission") -> tuple[float, str]:
+    """``(floor_kg, why)``: the lightest load the mission's controller keeps stable.
+
+    paper: its fixed gains lose the cable loop below the Routh bound ``m > k2 τ / 2`` of
+    ``m s² (τ s + 1)² + k2 s + k1`` (0.045 kg with Table 3's k2 = 0.9, τ = 0.1 s; the law diverges
+    at 0.046 kg in ``longline sim``), +10 %. robust: gains scheduled on ``max(m̂, m_floor)``; a
+    true mass ``m`` below ``m_floor`` is stable while the loop with ``m_floor``'s gains is Hurwitz
+    (bisection of ``robust_control.routh_ok``, integral included), +10 %."""
+    c = m.companion
+    tau = c.filters.cable_ff_tau_s
+    if controller_of(m) == "paper":
+        k2 = c.gains.k2
+        b = k2 * tau / 2.0
+        return FLOOR_MARGIN * b, (f"the paper controller's stable region (Routh bound m > k2 tau/2 = "
+                                  f"{k2:g} x {tau:g} s / 2 = {b:.4g} kg, +10 %)")
+    from companion.robust_control import routh_ok
+
+    r = c.robust
+    ms = r.mass_floor_kg
+    k1, k2 = ms * r.omega_rad_s ** 2, 2.0 * r.damping * ms * r.omega_rad_s
+    ki = 0.0 if r.integral_time_s is None else k1 / r.integral_time_s
+    lo, hi = 1e-6, ms  # routh_ok(ms) holds (check_robust); bisect the lightest stable mass
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if routh_ok(mid, tau, k1, k2, ki) else (mid, hi)
+    return FLOOR_MARGIN * hi, (f"the robust controller's gain schedule (gains held at mass_floor_kg "
+                               f"{ms:g} kg; Routh-Hurwitz stable down to {hi:.4g} kg, +10 %)")
+
+
+def full_release_refusal(m: "Mission") -> str | None:
+    """Why a full release (the whole load dropped) cannot be flown, or None when it can."""
+    if not m.realistic:
+        return ("a full release needs plant.model: realistic (the load falls and the quad flies on "
+                "alone); the paper's taut-cable plant cannot drop its whole load")
+    if controller_of(m) != "robust":
+        return ("a full release needs companion.controller: robust (it detects the release and flies "
+                "the quad alone); the paper controller has no quad-only mode")
+    return None
+
+
+def check_left_mass(m: "Mission", left_kg: float, what: str) -> None:
+    """The rule itself: ValueError naming ``what`` when ``left_kg`` cannot be flown."""
+    if left_kg < -FULL_RELEASE_KG:
+        raise ValueError(f"{what}: the drops can leave a load mass of {left_kg:.4g} kg: more than the "
+                         f"load ({m.vehicle.load_mass_kg:g} kg) is released")
+    if left_kg <= FULL_RELEASE_KG:
+        why = full_release_refusal(m)
+        if why is not None:
+            raise ValueError(f"{what}: the drops release the whole load (0 kg left); {why}")
+        return
+    floor, why = min_flyable_mass(m)
+    if left_kg < floor:
+        raise ValueError(f"{what}: the drops can leave a load mass of {left_kg:.4g} kg, below the "
+                         f"flyable minimum {floor:.4g} kg of {why}; plant.model {m.plant.model}, "
+                         f"controller {controller_of(m)}")
+
+
+def check_drops(m: "Mission", changes: list[tuple[str, float]], start_kg: float) -> None:
+    """``changes`` (name, kg; -inf: the whole load) applied from ``start_kg`` in the worst order
+    (every drop before any addition): each mass they can leave passes ``check_left_mass``;
+    nothing follows a full release."""
+    left = start_kg
+    order = sorted(changes, key=lambda e: e[1])
+    for i, (name, d) in enumerate(order):
+        left = 0.0 if d == -math.inf else left + d
+        if left <= FULL_RELEASE_KG and i + 1 < len(order):
+            check_left_mass(m, left, name)
+            raise ValueError(f"{name}: the whole load is released here; {order[i + 1][0]} comes after "
+                             "it (nothing is left to change)")
+        check_left_mass(m, left, name)
+# --- end of the flyable-mass rule -------------------------------------------------------------
 
 
 class SimParams(Params):
@@ -85,7 +290,13 @@ class Mission(Params):
     companion: CompanionParams = CompanionParams()
     plant: RealismParams = RealismParams()
     sim: SimParams = SimParams()
-
+    route: RouteSpec | None = param(None, "-", doc="multi-leg route (start → waypoints → landing_point); "
+                                                    "None: the paper's one straight leg")
+    geofence: GeofenceSpec | None = param(None, "-", doc="fence zones the route and the load must respect")
+    placement: Literal["relative", "absolute"] = param(
+        "relative", "-", doc="relative: a companion flies the mission from where the load rests (translated "
+        "there when it rests over 0.5 m from start); absolute: only from start (so is a mission with a "
+        "geofence); docs/companion.md")
 
     @property
     def landing(self) -> PointM:
@@ -107,8 +318,38 @@ class Mission(Params):
         return self.realistic if on is None else on
 
     @property
+    def route_legs(self):
+        """The automaton's leg table (``companion.route_follow``; no rows without a route)."""
+        from companion import route_follow as rf
+
+        if self.route is None:
+            return rf.NO_ROUTE
+        b, wps, lp = self.betas, self.route.waypoints, self.landing
+        pts = [(w.x_m, w.y_m) for w in wps] + [(lp.x_m, lp.y_m)]
+        sp = [b.cruise_speed_m_s if w.speed_m_s is None else w.speed_m_s for w in wps]
+        sp.append(b.cruise_speed_m_s if self.route.landing_speed_m_s is None else self.route.landing_speed_m_s)
+        rest = [w.place_rest_s if w.place else (w.settle_s if w.release_kg is not None else 0.0) for w in wps]
+        return rf.leg_table((self.start.x_m, self.start.y_m), pts, sp, [w.hold_s for w in wps] + [0.0],
+                            [w.place for w in wps] + [False], rest + [0.0],
+                            [w.release_kg is not None for w in wps] + [False])
+
+    @property
+    def route_releases(self) -> list[tuple[int, float]]:
+        """``(leg index after the waypoint, mass change [kg])`` of each route release, in flight
+        order: it fires when the automaton starts that leg (the hold is over: on entering
+        19 WR; after a place, the rest is over: on entering 1 LO). A whole-load release is ``-inf`` (the true mass stops at 0)."""
+        if self.route is None:
+            return []
+        return [(i + 1, -math.inf if w.release_kg == "all" else -float(w.release_kg))
+                for i, w in enumerate(self.route.waypoints) if w.release_kg is not None]
+
+    @property
     def distance_m(self) -> float:
+        """Horizontal start → landing point distance; with a route, the route's length."""
         a, b = self.start, self.landing
+        if self.route is not None:
+            pts = [(a.x_m, a.y_m)] + [(w.x_m, w.y_m) for w in self.route.waypoints] + [(b.x_m, b.y_m)]
+            return sum(math.hypot(q[0] - p[0], q[1] - p[1]) for p, q in zip(pts[:-1], pts[1:]))
         return math.hypot(b.x_m - a.x_m, b.y_m - a.y_m)
 
     @model_validator(mode="after")
@@ -120,12 +361,11 @@ class Mission(Params):
             raise ValueError("landing_point: must be at least 0.05 m from the start (horizontally)")
         # events fire in the order of their triggers, not of the list: check the worst order
         # (every drop before any addition)
-        m = self.vehicle.load_mass_kg
-        for i, ev in sorted(enumerate(self.events), key=lambda e: e[1].mass_change_kg):
-            m += ev.mass_change_kg
-            if m <= 0.0:
-                raise ValueError(f"events.{i}.mass_change_kg: the drops can leave a load mass of "
-                                 f"{m:.4g} kg; the paper's taut-cable plant needs a load (> 0)")
+        changes = [(f"events.{i}.mass_change_kg", ev.mass_change_kg) for i, ev in enumerate(self.events)]
+        changes += [(f"route.waypoints.{k - 1}.release_kg", d) for k, d in self.route_releases]
+        _route_check(self)
+        _fence_check(self)
+        check_drops(self, changes, self.vehicle.load_mass_kg)  # the flyable-mass rule (one place)
         ratio = self.sim.physics_rate_hz / self.companion.rate_hz
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ValueError("companion.rate_hz: must divide sim.physics_rate_hz "
@@ -147,7 +387,7 @@ class Mission(Params):
             except ValueError as err:
                 raise ValueError(f"plant.{str(err).removeprefix('realism.')}") from None
         p = plan(self.betas, self.start, self.landing, self.phases == "transit",
-                 self.sim.max_duration_s, extended=ext)
+                 self.sim.max_duration_s, extended=ext, legs=self.route_legs)
         if not self.phases == "transit":
             if p.min_height_m < self.betas.final_height_m - 1e-9:
                 raise ValueError(
@@ -196,7 +436,9 @@ def _mapping(loader: _Loader, node: yaml.MappingNode, deep: bool = False) -> dic
 _Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _mapping)
 
 
-def _format(err: ValidationError) -> str:
+def format_errors(err: ValidationError) -> str:
+    """A pydantic ``ValidationError`` as lines ``field.path: message (got value)`` (also used for
+    the plant's config and the fault proxy's spec)."""
     lines = []
     for e in err.errors():
         loc = ".".join(str(x) for x in e["loc"]) or "(mission)"
@@ -214,7 +456,7 @@ def parse_mission(data: Any, source: str = "mission") -> Mission:
     try:
         return Mission.model_validate(data)
     except ValidationError as err:
-        raise MissionError(f"{source}: invalid mission\n{_format(err)}") from None
+        raise MissionError(f"{source}: invalid mission\n{format_errors(err)}") from None
 
 
 MAX_TEXT_CHARS = 1_000_000  # a mission is a few kB
@@ -267,6 +509,11 @@ def read_mapping(path: Path) -> dict:
 
 
 def load_mission(path: str | Path) -> Mission:
-    """Read and validate a mission file (``.yaml``, ``.yml`` or ``.json``)."""
+    """Read and validate a mission file (``.yaml``, ``.yml`` or ``.json``; a QGroundControl
+    ``.plan`` through ``mission.plan_mission``, with every default for what a plan cannot say)."""
     path = Path(path)
+    if path.suffix == ".plan":
+        from mission.plan_mission import load_plan_mission
+
+        return load_plan_mission(path)
     return parse_mission(read_mapping(path), str(path))

@@ -116,7 +116,8 @@ def test_wind_5_m_s_with_gusts_lands():
 
 def test_full_release_switches_to_the_quad_loop_and_lands():
     m = _mission("paper-mass-realistic.yaml",
-                 events=[{"at_load_along_m": 5.0, "mass_change_kg": -0.0849999}])  # leaves 1e-7 kg
+                 events=[{"at_load_along_m": 5.0, "mass_change_kg": -0.085}])  # the whole load (1e-7 kg
+    # left is now refused by the flyable-mass rule: below the robust floor, and not a full release)
     r, s = _fly(m)
     assert s["status"] == "completed" and s["quad_landed_disarmed"], s
     assert s["mass_final_estimate_kg"] == 0.0  # released: quad-only
@@ -151,3 +152,8 @@ def test_long_gap_does_not_blow_up():
         assert 0.0 <= sp.thrust_n <= cc.thrust_max_n
         assert math.isfinite(st.m_hat)
     assert st.rb.n_gaps == n0 + 2
+
+
+def test_a_near_empty_load_is_refused_not_flown():
+    with pytest.raises(ValueError, match="below the flyable minimum .* robust controller"):
+        _mission("paper-mass-realistic.yaml", events=[{"at_load_along_m": 5.0, "mass_change_kg": -0.0849999}])

@@ -35,6 +35,7 @@ class Request:
     kind: str  # "mission" | "cmd"
     payload: Any  # a Mission, or (command name, arguments dict)
     done: Any = field(default_factory=lambda: queue.Queue(maxsize=1))  # receives (ok, message)
+    abandoned: bool = False  # the requester stopped waiting (a deferred start is then not carried out)
 
 
 def mission_for_mavlink(m: Mission) -> None:

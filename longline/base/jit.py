@@ -23,7 +23,7 @@ import numba
 #: ``numba.config.DISABLE_JIT`` mirrors ``NUMBA_DISABLE_JIT``; reported by ``longline bench``.
 JIT_ENABLED: bool = not numba.config.DISABLE_JIT
 
-_ROOT = Path(__file__).resolve().parent.parent
+_ROOT = Path(__file__).resolve().parents[2]  # the repository (this file: longline/base/jit.py)
 _PACKAGES = ("longline", "companion", "sitl_plant")
 
 
