@@ -45,6 +45,8 @@ from sitl_plant import autopilot as ap  # noqa: E402
 from sitl_plant.params import PlantConfig, attitude_const, plant_const, realism_const  # noqa: E402
 from sitl_plant.server.commands import RETRANSMIT_WINDOW_S, Commands  # noqa: E402,F401
 from sitl_plant.server.link import PEER_TIMEOUT_S, Link, Peer, UrlError, parse_url  # noqa: E402,F401 (re-exported)
+from sitl_plant.server.missions import Missions  # noqa: E402
+from sitl_plant.server import physics_batch as pb  # noqa: E402
 from sitl_plant.server.params_table import PARAMS, ParamDef, Parameters  # noqa: E402,F401
 from sitl_plant.server.sensing import Sensing  # noqa: E402
 from sitl_plant.server.stats import Stats, write_stats  # noqa: E402
@@ -114,6 +116,7 @@ class PlantServer(Sensing, Commands, Parameters):
         self.next_due: dict[int, int] = {}
         self._build(cfg)
         ap.warm_up(self.c)
+        pb.warm_up(self.c)
         self.st = ap.initial(self.c, cfg.vehicle.load_mass_kg)
         self._init_sensors(cfg)
         for mid in DEFAULT_RATES_HZ:
@@ -125,6 +128,8 @@ class PlantServer(Sensing, Commands, Parameters):
         self._last_setpoint_wall = time.monotonic()
         self._statustext_budget = (0.0, 0)
         self._sent_at: dict[int, int] = {}
+        #: the mission store on the wire (docs/mission-protocol.md)
+        self.missions = Missions(lambda m, dest: self.send(AUTOPILOT_COMP, m, dest), SYSID, AUTOPILOT_COMP, log=self.log)
         for mid in REQUESTABLE:  # load the compiled helpers the telemetry uses before serving
             self.make(mid)
 
@@ -297,6 +302,8 @@ class PlantServer(Sensing, Commands, Parameters):
         return ts in (0, SYSID) and tc in (0, AUTOPILOT_COMP, LOAD_COMP)
 
     def _handle(self, lk: Link, addr, msg: Any) -> None:
+        if self.missions.handle(msg, (lk, addr)):  # the mission protocol (sitl_plant.server.missions)
+            return
         name = msg.get_type()
         if name == "SET_ATTITUDE_TARGET":
             self._on_setpoint(msg)
@@ -327,10 +334,28 @@ class PlantServer(Sensing, Commands, Parameters):
                           (lk, addr))
 
     # ------------------------------------------------------------------ physics
+    def _batch_len(self, n: int) -> int:
+        """How many of the next ``n`` physics steps may run as one compiled call
+        (``physics_batch``): up to the first telemetry instant or the end of ``duration_s``."""
+        t, dt = self.st.t_us, self.c.dt_us
+        end = min((d for mid, d in self.next_due.items() if self.interval_us.get(mid, 0) > 0), default=t + n * dt)
+        if self.duration_us is not None:
+            end = min(end, self.duration_us)
+        return max(1, min(n, -(-(end - t) // dt)))
+
     def _advance(self, n: int) -> None:
-        for _ in range(n):
+        while n > 0:
+            k = self._batch_len(n) if self._delay is None else 1
+            st = pb.advance_offboard(self.st, self.c, k)
+            if st is None:
+                k = 1
+            n -= k
             mode0, armed0 = self.st.mode, self.st.armed
-            self.st, events = ap.step(self.st, self.c)
+            if st is not None:
+                self.st, events = st, ()
+                self.stats.physics_steps += k - 1
+            else:
+                self.st, events = ap.step(self.st, self.c)
             if self._delay is not None:
                 self._delay.append(self._exact_reading())
             self.stats.physics_steps += 1
@@ -375,6 +400,8 @@ class PlantServer(Sensing, Commands, Parameters):
         return self.stats
 
     def _housekeeping(self) -> None:
+        self.missions.lock(self.st.armed)  # the mission cannot be replaced under a flying vehicle
+        self.missions.tick()
         now = time.monotonic()
         if self.tlog is not None and now - self._tlog_flushed >= TLOG_FLUSH_S:
             self.tlog.flush()
