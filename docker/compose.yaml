@@ -4,6 +4,8 @@
 #   docker compose -f docker/compose.yaml up --build            # upstream images (a registry)
 #   docker compose -f docker/compose.yaml --env-file docker/local.env up   # local images only
 #
+# Profile "ardupilot" (ArduCopter SITL instead of longline's plant): see the arducopter service.
+#
 # Configuration by environment (defaults below): VEHICLE, LOAD_MASS_KG, PLANT_CLOCK,
 # GCS_HOST (where QGroundControl listens on udp 14550), ROUTER_IMAGE / ROUTER_COMMAND
 # (eclipse/zenoh by default; docker/local.env selects `longline router`), LONGLINE_IMAGE,
@@ -89,6 +91,43 @@ services:
       timeout: 15s
       retries: 12
     stop_grace_period: 30s     # on SIGTERM in flight the companion holds, lands, then exits
+
+  # --- profile "ardupilot": ArduCopter SITL (its own physics, EKF, slung payload) instead of
+  # longline's plant, from a mounted binary (read-only; ARDUPILOT_DIR, default the shared one
+  # beside the repo). Name the services so that the longline plant/companion stay down:
+  #   docker-compose -f docker/compose.yaml --profile ardupilot up -d router arducopter companion-ardupilot
+  # The companion flies mission/examples/ardupilot-slung-payload.yaml at once (--start) and
+  # writes /data/flight-ardupilot; docs/ardupilot.md. The image needs glibc/libstdc++ only.
+  arducopter:
+    <<: *longline
+    profiles: ["ardupilot"]
+    entrypoint: ["/bin/sh", "-c"]
+    command:
+      - >-
+        mkdir -p /tmp/ap && cd /tmp/ap && cp /ardupilot/copter.parm /ardupilot/slung-payload.parm . &&
+        exec /ardupilot/arducopter --model + --speedup ${AP_SPEEDUP:-1} -I0 -w
+        --defaults copter.parm,slung-payload.parm --home -35.363261,149.165230,584,353
+    volumes:
+      - ${ARDUPILOT_DIR:-../../shared/autopilots/ardupilot}:/ardupilot:ro
+    expose:
+      - "5760"
+    stop_grace_period: 5s
+
+  companion-ardupilot:
+    <<: *longline
+    profiles: ["ardupilot"]
+    command: >-
+      companion --autopilot ardupilot --mavlink tcp:arducopter:5760 --load-source payload
+      --vehicle ${VEHICLE:-vehicle1} --mission /missions/ardupilot-slung-payload.yaml --start --exit-when-done
+      --zenoh tcp/router:7447 --zenoh-credentials /etc/longline/zenoh/vehicle.cred --out /data/flight-ardupilot
+    volumes:
+      - logs:/data
+      - ../mission/examples:/missions:ro
+      - ${ZENOH_SECURITY:-./zenoh}/vehicle.cred:/etc/longline/zenoh/vehicle.cred:ro
+    depends_on:
+      - arducopter
+      - router
+    stop_grace_period: 30s
 
   monitor:
     <<: *longline

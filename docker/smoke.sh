@@ -95,4 +95,31 @@ log=$("${compose[@]}" logs --no-color plant)
 echo "$log" | grep -q "failsafe: offboard lost" || { say "FAIL: no failsafe in the plant log"; exit 1; }
 [ "$(echo "$log" | grep -c 'released')" -eq 1 ] || { say "FAIL: the load was released in the failsafe flight"; exit 1; }
 say "failsafe landed the vehicle with the load attached $(( $(date +%s) - t2 )) s after start"
+
+# profile "ardupilot": ArduCopter SITL (mounted read-only) instead of the plant, where the binary is
+export ARDUPILOT_DIR=${ARDUPILOT_DIR:-$(cd "$here/.." && pwd)/shared/autopilots/ardupilot}
+if [ -x "$ARDUPILOT_DIR/arducopter" ] && [ "${SMOKE_SKIP_ARDUPILOT:-0}" != 1 ]; then
+  "${compose[@]}" stop companion plant >/dev/null 2>&1 || true
+  export AP_SPEEDUP=${AP_SPEEDUP:-3}
+  "${compose[@]}" --profile ardupilot up -d router arducopter companion-ardupilot
+  t3=$(date +%s)
+  until "${compose[@]}" --profile ardupilot run --rm --no-deps --entrypoint test companion-ardupilot \
+        -s /data/flight-ardupilot/summary.json >/dev/null 2>&1; do
+    deadline $(( t3 + 420 )) "ardupilot profile: no summary.json within 420 s; companion log: $("${compose[@]}" --profile ardupilot logs --no-color --tail 20 companion-ardupilot 2>&1)"
+    sleep 5
+  done
+  "${compose[@]}" --profile ardupilot run --rm --no-deps --entrypoint cat companion-ardupilot \
+      /data/flight-ardupilot/summary.json > /tmp/longline-smoke-ardupilot.json
+  python3 - /tmp/longline-smoke-ardupilot.json <<'PY'
+import json, sys
+s = json.load(open(sys.argv[1]))
+ap = s.get("ardupilot", {})
+assert s["status"] == "completed", (s["status"], ap.get("statustexts"))
+print(f"ardupilot summary ok: payload {ap.get('final_payload_error_m'):.3f} m from the landing point, "
+      f"quad {ap.get('final_quad_from_payload_m'):.2f} m beside it, armed at {ap.get('armed_at_vehicle_s')} s")
+PY
+  say "ardupilot profile flew the slung-payload mission in $(( $(date +%s) - t3 )) s"
+else
+  say "ardupilot profile skipped: no arducopter in $ARDUPILOT_DIR"
+fi
 say "PASS"

@@ -5,8 +5,18 @@ wire's NED/FRD to the core's frames by ``longline.base.frames``, sends attitude 
 commands, and tracks command acknowledgements without blocking (the control loop must keep
 streaming setpoints while a command is in flight).
 
-URLs as MAVSDK writes them: ``udpin://HOST:PORT`` (listen), ``udpout://HOST:PORT`` (send to),
-``tcpout://HOST:PORT``, ``serial:///dev/ttyUSB0:57600``.
+URLs (:func:`pymavlink_device`), in the forms the field writes them:
+
+=================================  =====================================================
+MAVSDK                             ``udpin://HOST:PORT`` (listen), ``udpout://HOST:PORT`` (send
+                                   to), ``tcpout://HOST:PORT`` (connect), ``tcpin://HOST:PORT``,
+                                   ``udp://:PORT`` / ``udp://HOST:PORT`` (listen; empty host:
+                                   all interfaces), ``tcp://HOST:PORT`` (connect),
+                                   ``serial:///dev/ttyUSB0:57600``
+pymavlink / MAVProxy               ``tcp:HOST:PORT`` (connect: ArduPilot SITL's 5760),
+                                   ``udpin:HOST:PORT``, ``udp:HOST:PORT`` (listen),
+                                   ``udpout:HOST:PORT``, ``tcpin:HOST:PORT``
+=================================  =====================================================
 """
 
 from __future__ import annotations
@@ -22,8 +32,10 @@ from typing import Any
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
+from companion.ardupilot import terrain_data_replies  # noqa: E402
 from longline.base import frames  # noqa: E402
 from longline.base import signing as sg  # noqa: E402
+from longline.base.geodetic import GeoOrigin, geodetic_to_ned_m  # noqa: E402
 
 M = mavutil.mavlink
 COMPANION_SYSID = 1
@@ -37,23 +49,48 @@ class LinkUrlError(ValueError):
     pass
 
 
+#: scheme -> (pymavlink prefix, an empty host allowed (listen on all interfaces))
+_NET_SCHEMES = {
+    "udpin://": ("udpin:", True), "udp://": ("udpin:", True), "udpout://": ("udpout:", False),
+    "tcpout://": ("tcp:", False), "tcp://": ("tcp:", False), "tcpin://": ("tcpin:", True),
+    "tcp:": ("tcp:", False), "udpin:": ("udpin:", True), "udp:": ("udpin:", True),
+    "udpout:": ("udpout:", False), "tcpin:": ("tcpin:", True),
+}
+URL_FORMS = ("udpin://HOST:PORT, udpout://HOST:PORT, udp://[HOST]:PORT, tcpout://HOST:PORT, tcp://HOST:PORT, "
+             "tcp:HOST:PORT, udpin:HOST:PORT, udpout:HOST:PORT or serial:///dev/DEVICE:BAUD")
+
+
 def pymavlink_device(url: str) -> tuple[str, dict[str, Any]]:
-    """Translate a MAVSDK-style URL into pymavlink's ``mavlink_connection`` arguments."""
+    """The field's MAVLink URL forms (module docstring) -> pymavlink ``mavlink_connection``
+    arguments ``(device, kwargs)``; :class:`LinkUrlError` names what is wrong and the forms."""
     u = url.strip()
-    for scheme, pm in (("udpin://", "udpin:"), ("udpout://", "udpout:"), ("tcpout://", "tcp:"),
-                       ("tcpin://", "tcpin:")):
-        if u.startswith(scheme):
-            rest = u[len(scheme):]
-            host, sep, port = rest.rpartition(":")
-            if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
-                raise LinkUrlError(f"--mavlink {url!r}: expected {scheme}HOST:PORT")
-            return f"{pm}{host}:{port}", {}
-    if u.startswith("serial://"):
-        dev, sep, baud = u[len("serial://"):].rpartition(":")
-        if not sep or not dev or not baud.isdigit():
-            raise LinkUrlError(f"--mavlink {url!r}: expected serial:///dev/DEVICE:BAUD")
+    if u.startswith("serial:"):
+        rest = u[len("serial://"):] if u.startswith("serial://") else u[len("serial:"):]
+        dev, sep, baud = rest.rpartition(":")
+        if not sep or not dev or not baud.isdigit() or int(baud) <= 0:
+            raise LinkUrlError(f"--mavlink {url!r}: expected serial:///dev/DEVICE:BAUD (e.g. serial:///dev/ttyUSB0:57600)")
         return dev, {"baud": int(baud)}
-    raise LinkUrlError(f"--mavlink {url!r}: use udpin://, udpout://, tcpout:// or serial://")
+    for scheme in sorted(_NET_SCHEMES, key=len, reverse=True):  # "udp://" before "udp:"
+        if not u.startswith(scheme):
+            continue
+        pm, empty_host_ok = _NET_SCHEMES[scheme]
+        rest = u[len(scheme):]
+        host, sep, port = rest.rpartition(":")
+        if host.startswith("[") and host.endswith("]"):
+            host = host[1:-1]
+        if not sep:
+            raise LinkUrlError(f"--mavlink {url!r}: no port: expected {scheme}HOST:PORT")
+        if not port.isdigit() or not 0 < int(port) < 65536:
+            raise LinkUrlError(f"--mavlink {url!r}: port {port!r} is not a number in 1..65535")
+        if not host:
+            if not empty_host_ok:
+                raise LinkUrlError(f"--mavlink {url!r}: {scheme} needs a host to connect or send to "
+                                   f"(e.g. {scheme}127.0.0.1:{port})")
+            host = "0.0.0.0"
+        if "/" in host or ":" in host or " " in host:
+            raise LinkUrlError(f"--mavlink {url!r}: host {host!r} is not a host name or IPv4 address")
+        return f"{pm}{host}:{int(port)}", {}
+    raise LinkUrlError(f"--mavlink {url!r}: unknown form; use {URL_FORMS}")
 
 
 @dataclass
@@ -66,6 +103,7 @@ class VehicleView:
     system_status: int = 0
     sensors_ok: bool = False
     quat: tuple | None = None  # body -> world
+    att_src: str = ""  # "quaternion" once ATTITUDE_QUATERNION came (then ATTITUDE is ignored)
     w_body: tuple | None = None
     att_t_us: int = -1
     p_q: tuple | None = None
@@ -80,6 +118,19 @@ class VehicleView:
     origin: tuple | None = None  # HOME_POSITION (lat_deg, lon_deg, alt_m)
     params: dict[str, float] = field(default_factory=dict)
     statustexts: deque = field(default_factory=lambda: deque(maxlen=200))  # (severity, text), the latest
+
+
+@dataclass
+class ArduPilotView:
+    """What the ``ardupilot`` profile reads beyond the generic view (docs/ardupilot.md)."""
+
+    ekf_flags: int | None = None  # EKF_STATUS_REPORT.flags
+    ekf_origin: tuple | None = None  # GPS_GLOBAL_ORIGIN (lat_deg, lon_deg, alt_m)
+    terrain_requests: int = 0
+    terrain_replies: int = 0
+    payload_heartbeat_wall: float = 0.0
+    payload_reports: int = 0
+    payload_lead_us: list = field(default_factory=list)  # payload stamp - newest quad stamp, on arrival
 
 
 @dataclass
@@ -136,16 +187,21 @@ def install_signing(conn: Any, secret: bytes, link_id: int = COMPANION_LINK_ID,
 
 class MavlinkLink:
     def __init__(self, url: str, target_system: int = 1, load_source: str = "odometry",
-                 payload_sysid: int = 2, payload_compid: int = 35, signing_key: bytes | None = None):
+                 payload_sysid: int = 2, payload_compid: int = 35, signing_key: bytes | None = None,
+                 source_system: int = COMPANION_SYSID):
         device, kw = pymavlink_device(url)
         self.url = url
-        self.conn = mavutil.mavlink_connection(device, source_system=COMPANION_SYSID,
+        self.source_system = source_system  # ArduPilot: 255 (MAV_GCS_SYSID) so its GCS failsafe sees us
+        if device.startswith("tcp:"):
+            kw.setdefault("retries", 30)  # a SITL started just before us may not listen yet (1 s apart)
+        self.conn = mavutil.mavlink_connection(device, source_system=source_system,
                                                source_component=COMPANION_COMPID, autoreconnect=True, **kw)
         self.verifier = install_signing(self.conn, signing_key) if signing_key is not None else None
         self.target_system = target_system
         self.load_source = load_source
         self.payload = (payload_sysid, payload_compid)
         self.view = VehicleView()
+        self.ap = ArduPilotView()
         self.pending: dict[int, PendingCommand] = {}
         self.rx_bad = 0
         self.rx_unknown = 0  # frames of message ids the dialect does not know
@@ -200,6 +256,7 @@ class MavlinkLink:
                 v.quat = frames.quat_world_flu_from_ned_frd(q)
                 v.w_body = frames.flu_from_frd((msg.rollspeed, msg.pitchspeed, msg.yawspeed))
                 v.att_t_us = msg.time_boot_ms * 1000
+                v.att_src = "quaternion"
                 self._stream_seen(M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, v.att_t_us)
             elif t == "LOCAL_POSITION_NED":
                 v.p_q = frames.world_from_ned((msg.x, msg.y, msg.z))
@@ -209,8 +266,18 @@ class MavlinkLink:
                 self.quad_history.append((v.pos_t_us, v.p_q, v.v_q))
                 if self.trigger_on_position:
                     self.new_load = True
+            elif t == "ATTITUDE" and v.att_src != "quaternion":  # ArduPilot streams ATTITUDE (euler)
+                v.quat = frames.quat_world_flu_from_ned_frd(frames.quat_from_euler(msg.roll, msg.pitch, msg.yaw))
+                v.w_body = frames.flu_from_frd((msg.rollspeed, msg.pitchspeed, msg.yawspeed))
+                v.att_t_us = msg.time_boot_ms * 1000
             elif t == "HOME_POSITION":
                 v.origin = (msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
+            elif t == "GPS_GLOBAL_ORIGIN":
+                self.ap.ekf_origin = (msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
+            elif t == "EKF_STATUS_REPORT":
+                self.ap.ekf_flags = msg.flags
+            elif t == "TERRAIN_REQUEST":
+                self._terrain(msg)
             elif t == "EXTENDED_SYS_STATE":
                 v.landed_state = msg.landed_state
             elif t == "COMMAND_ACK":
@@ -245,10 +312,15 @@ class MavlinkLink:
                     v.tension_n = float(msg.value)
         elif (sysid, compid) == self.payload and t == "GLOBAL_POSITION_INT" and self.load_source == "payload":
             self._payload_report(msg)
+        elif (sysid, compid) == self.payload and t == "HEARTBEAT":
+            self.ap.payload_heartbeat_wall = time.monotonic()
 
     def _acceptable(self, t: str, msg: Any) -> bool:
         """Refuse autopilot telemetry the view must not hold (the core takes finite numbers and a
         unit attitude quaternion) and acknowledgements addressed to another system/component."""
+        if t == "ATTITUDE":
+            return all(math.isfinite(x) for x in (msg.roll, msg.pitch, msg.yaw, msg.rollspeed, msg.pitchspeed,
+                                                   msg.yawspeed))
         if t == "ATTITUDE_QUATERNION":
             q = (msg.q1, msg.q2, msg.q3, msg.q4)
             if not all(math.isfinite(x) for x in (*q, msg.rollspeed, msg.pitchspeed, msg.yawspeed)):
@@ -259,19 +331,42 @@ class MavlinkLink:
         if t == "PARAM_VALUE":
             return math.isfinite(msg.param_value)
         if t == "COMMAND_ACK":  # target fields 0: an autopilot that does not fill them in
-            return (msg.target_system in (0, COMPANION_SYSID)
+            return (msg.target_system in (0, self.source_system)
                     and msg.target_component in (0, COMPANION_COMPID))
         return True
 
     def _payload_report(self, msg: Any) -> None:
-        """ArduPilot's SITL slung payload: its own MAVLink system, GLOBAL_POSITION_INT ~10 Hz."""
-        if self.view.origin is None:
+        """ArduPilot's SITL slung payload: its own MAVLink system, GLOBAL_POSITION_INT at 10 Hz.
+
+        Converted about the EKF origin (GPS_GLOBAL_ORIGIN, else HOME) with ArduPilot's own
+        projection (``longline.base.geodetic``), so that it lands in the frame of the vehicle's
+        LOCAL_POSITION_NED. Its stamp is on the vehicle's clock but arrives ahead of the
+        vehicle's streams (docs/ardupilot.md): ``quad_at`` waits for the quad state of that stamp."""
+        o = self.ap.ekf_origin or self.view.origin
+        if o is None:
             return
-        lat0, lon0, alt0 = self.view.origin
-        p_ned = frames.ned_from_geodetic(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0, lat0, lon0, alt0)
+        vals = (msg.lat, msg.lon, msg.alt, msg.vx, msg.vy, msg.vz)
+        if not all(math.isfinite(x) for x in vals):
+            self.rx_rejected += 1
+            return
+        p_ned = geodetic_to_ned_m(GeoOrigin(*o), msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3)
         self.view.p_l = frames.world_from_ned(p_ned)
         self.view.v_l = frames.world_from_ned((msg.vx / 100.0, msg.vy / 100.0, msg.vz / 100.0))
         self.view.load_t_us = msg.time_boot_ms * 1000
+        self.ap.payload_reports += 1
+        if self.view.pos_t_us >= 0 and len(self.ap.payload_lead_us) < 100000:
+            self.ap.payload_lead_us.append(self.view.load_t_us - self.view.pos_t_us)
+
+    def _terrain(self, msg: Any) -> None:
+        """TERRAIN_REQUEST: flat terrain at the EKF origin's (else HOME's) altitude, one
+        TERRAIN_DATA per bit of the mask (the SITL payload falls only when these are answered)."""
+        o = self.ap.ekf_origin or self.view.origin
+        if o is None:
+            return
+        self.ap.terrain_requests += 1
+        for lat, lon, spacing, bit, data in terrain_data_replies(msg.lat, msg.lon, msg.grid_spacing, msg.mask, o[2]):
+            self.conn.mav.terrain_data_send(lat, lon, spacing, bit, list(data))
+            self.ap.terrain_replies += 1
 
     def _stream_seen(self, msg_id: int, t_us: int) -> None:
         """Track the smallest step between stamps of a state stream: its rate, as it arrives."""
@@ -285,24 +380,36 @@ class MavlinkLink:
         self.view.p_l, self.view.v_l, self.view.load_t_us = p_world, v_world, t_us
 
     def quad_at(self, t_us: int) -> tuple | None:
-        """The quad's (p, v) reported closest to ``t_us`` (within 5 ms), or None."""
+        """The quad's (p, v) at ``t_us``: a report within 5 ms, else interpolated between the two
+        reports around it (at most 60 ms apart); None when ``t_us`` is not covered yet."""
+        hist = self.quad_history
         best = None
-        for t, p, vv in self.quad_history:
+        for t, p, vv in hist:
             if best is None or abs(t - t_us) < abs(best[0] - t_us):
                 best = (t, p, vv)
-        return None if best is None or abs(best[0] - t_us) > 5000 else (best[1], best[2])
+        if best is not None and abs(best[0] - t_us) <= 5000:
+            return best[1], best[2]
+        for (ta, pa, va), (tb, pb, vb) in zip(list(hist), list(hist)[1:]):
+            if ta <= t_us <= tb and 0 < tb - ta <= 60000:
+                w = (t_us - ta) / (tb - ta)
+                return (tuple(a + w * (b - a) for a, b in zip(pa, pb)), tuple(a + w * (b - a) for a, b in zip(va, vb)))
+        return None
 
     # ------------------------------------------------------------------ send
     def heartbeat(self) -> None:
         self.conn.mav.heartbeat_send(M.MAV_TYPE_ONBOARD_CONTROLLER, M.MAV_AUTOPILOT_INVALID, 0, 0,
                                      M.MAV_STATE_ACTIVE)
 
-    def send_setpoint(self, t_ms: int, quat_world_flu: tuple, w_body_flu: tuple, thrust01: float) -> None:
+    def send_setpoint(self, t_ms: int, quat_world_flu: tuple, w_body_flu: tuple, thrust01: float,
+                      ignore_rates: bool = False) -> None:
+        """SET_ATTITUDE_TARGET; ``ignore_rates``: type_mask 7, attitude and thrust only (ArduPilot:
+        its own attitude controller makes the rates; a feed-forward from eq (29)'s filtered
+        derivative of the attitude setpoint kicked the SITL into a flip at a location switch)."""
         q = frames.quat_ned_frd_from_world_flu(quat_world_flu)
-        w = frames.frd_from_flu(w_body_flu)
+        w = (0.0, 0.0, 0.0) if ignore_rates else frames.frd_from_flu(w_body_flu)
         # time_boot_ms is a uint32 that wraps (after 49.7 days; sooner if the stamps are Unix time)
-        self.conn.mav.set_attitude_target_send(int(t_ms) % 2**32, self.target_system, M.MAV_COMP_ID_AUTOPILOT1, 0,
-                                               list(q), w[0], w[1], w[2], thrust01)
+        self.conn.mav.set_attitude_target_send(int(t_ms) % 2**32, self.target_system, M.MAV_COMP_ID_AUTOPILOT1,
+                                               7 if ignore_rates else 0, list(q), w[0], w[1], w[2], thrust01)
 
     def command(self, command: int, *params: float) -> PendingCommand:
         """Send COMMAND_LONG; the returned record gets ``result`` when the ack arrives."""

@@ -6,9 +6,11 @@ normalises thrust on each autopilot. See docs/companion.md.
   thrust normalised so that MPC_THR_HOVER (read from the vehicle) lifts the quad alone
   (``max_thrust = m_q g / MPC_THR_HOVER``, PX4's thrust curve taken as linear); offboard loss
   after COM_OF_LOSS_T.
-- ``ardupilot``: GUIDED_NOGPS (mode 20); the companion sets and verifies GUID_OPTIONS bit 3
-  (value 8) so that thrust is read as thrust, not as a climb rate; hold = mode BRAKE (17),
-  land = mode LAND (9); ``max_thrust = m_q g / MOT_THST_HOVER``; setpoint timeout GUID_TIMEOUT.
+- ``ardupilot``: GUIDED_NOGPS (mode 20, entered before arming); GUID_OPTIONS bit 3 (value 8,
+  thrust read as thrust, not as a climb rate) is checked by ``companion.node.ardupilot_flight``:
+  the companion refuses to fly without it unless allowed to set it (``--set-params``); hold =
+  mode BRAKE (17), land = mode LAND (9); ``max_thrust = m_q g / MOT_THST_HOVER`` only until the
+  hover calibration (docs/ardupilot.md) replaces it; setpoint timeout GUID_TIMEOUT.
 """
 
 from __future__ import annotations
@@ -46,8 +48,7 @@ class Profile:
 PROFILES: dict[str, Profile] = {
     "longline": Profile("longline", (6, 0), px4_mode(6), (4, 3), None, "LL_THR_MAX_N", False),
     "px4": Profile("px4", (6, 0), px4_mode(6), (4, 3), None, "MPC_THR_HOVER", True),
-    "ardupilot": Profile("ardupilot", (20, 0), 20, (17, 0), (9, 0), "MOT_THST_HOVER", True,
-                         (("GUID_OPTIONS", 8, 8),)),
+    "ardupilot": Profile("ardupilot", (20, 0), 20, (17, 0), (9, 0), "MOT_THST_HOVER", True),
 }
 
 #: PX4 custom modes (main << 16 | sub << 24) by name, as the heartbeat shows them
