@@ -247,10 +247,11 @@ def check_left_mass(m: "Mission", left_kg: float, what: str) -> None:
 
 def check_drops(m: "Mission", changes: list[tuple[str, float]], start_kg: float) -> None:
     """``changes`` (name, kg; -inf: the whole load) applied from ``start_kg`` in the worst order
-    (every drop before any addition): each mass they can leave passes ``check_left_mass``;
-    nothing follows a full release."""
+    (every drop before any addition, drops in their own order, so the drop named is the one that
+    leaves too little): each mass they can leave passes ``check_left_mass``; nothing follows a
+    full release."""
     left = start_kg
-    order = sorted(changes, key=lambda e: e[1])
+    order = sorted(changes, key=lambda e: e[1] > 0.0)
     for i, (name, d) in enumerate(order):
         left = 0.0 if d == -math.inf else left + d
         if left <= FULL_RELEASE_KG and i + 1 < len(order):
@@ -513,7 +514,10 @@ def load_mission(path: str | Path) -> Mission:
     ``.plan`` through ``mission.plan_mission``, with every default for what a plan cannot say)."""
     path = Path(path)
     if path.suffix == ".plan":
-        from mission.plan_mission import load_plan_mission
+        from mission.plan_mission import RouteError, load_plan_data
 
-        return load_plan_mission(path)
+        try:
+            return parse_mission(load_plan_data(path), str(path))
+        except RouteError as err:
+            raise MissionError(str(err)) from None
     return parse_mission(read_mapping(path), str(path))

@@ -113,8 +113,8 @@ BAD = [
      ["events.0.mass_change_kg"], []),
     ("second-event-empties-load", "m.yaml",
      HEAD + "vehicle: {load_mass_kg: 0.085}\n"
-            "events:\n  - {at_time_s: 5.0, mass_change_kg: -0.05}\n"
-            "  - {at_load_along_m: 6.0, mass_change_kg: -0.05}\n",
+            "events:\n  - {at_time_s: 5.0, mass_change_kg: -0.03}\n"
+            "  - {at_load_along_m: 6.0, mass_change_kg: -0.06}\n",
      ["events.1.mass_change_kg"], []),
     ("event-two-triggers", "m.yaml",
      HEAD + "events: [{at_time_s: 5.0, at_load_along_m: 5.0, mass_change_kg: -0.01}]\n",
