@@ -28,20 +28,27 @@ def flight(tmp_path_factory):
     out = tmp_path_factory.mktemp("mcap")
     m = load_mission(ROOT / "mission" / "examples" / "paper-mass.yaml")
     r = sim.run(m)
-    summary = write_outputs(r, out, plot=False)
+    summary = write_outputs(r, out, plot=False)  # writes flight.mcap beside log.csv
     columns, rows = ml.read_csv(out / "log.csv")
-    events = ml.location_events(columns, rows)
-    meta = {"mission": m.name, "harness": "sim", "landing": [m.landing.x_m, m.landing.y_m, m.landing.z_m]}
-    path = ml.csv_to_mcap(out / "log.csv", out / "flight.mcap", events, meta)
-    return out, path, columns, rows, events, summary
+    path = out / "flight.mcap"
+    events = ml.read_mcap(path).events
+    return out, path, columns, rows, events, summary, r
+
+
+def thinned(rows, columns, rate_hz):
+    """The row indices a channel thinned to ``rate_hz`` keeps (first of each period, and the last)."""
+    from longline.records.mcap_log import _keep
+
+    return np.flatnonzero(_keep(rows[:, list(columns).index("t_s")], rate_hz))
 
 
 def test_every_channel_has_its_schema_and_every_message_decodes(flight):
     from mcap.reader import make_reader
 
+    from longline.records import mcap_log as ml
     from longline.records.mcap_log import TOPICS
 
-    _, path, _, rows, events, _ = flight
+    _, path, columns, rows, events, _, _ = flight
     with open(path, "rb") as fh:
         rd = make_reader(fh)
         summ = rd.get_summary()
@@ -54,10 +61,17 @@ def test_every_channel_has_its_schema_and_every_message_decodes(flight):
             assert body["title"] == sc.name and body["type"] == "object" and body["properties"]
         counts = {summ.channels[c].topic: n for c, n in summ.statistics.channel_message_counts.items()}
         n = len(rows)
-        for topic in ("/longline/row", "/quad/pose", "/load/pose", "/scene", "/longline/cable",
-                      "/longline/setpoint", "/longline/mass", "/longline/location"):
-            assert counts[topic] == n, (topic, counts[topic], n)
-        assert counts["/tf"] == 2 * n and counts["/longline/event"] == counts["/log"] == len(events) > 0
+        n_pose, n_typed = len(thinned(rows, columns, ml.POSE_RATE_HZ)), len(thinned(rows, columns, ml.TYPED_RATE_HZ))
+        assert counts["/longline/row"] == n
+        # 100 Hz rows: the 3-D channels at 25 Hz, the typed ones at 50 Hz (docs/logs.md)
+        assert n_pose == pytest.approx(n / 4, abs=2) and n_typed == pytest.approx(n / 2, abs=2)
+        for topic in ("/quad/pose", "/load/pose", "/scene"):
+            assert counts[topic] == n_pose, (topic, counts[topic], n_pose)
+        for topic in ("/longline/cable", "/longline/setpoint", "/longline/mass", "/longline/location"):
+            assert counts[topic] == n_typed, (topic, counts[topic], n_typed)
+        assert counts["/tf"] == 2 * n_pose and counts["/longline/event"] == counts["/log"] == len(events) > 0
+        kinds = {e["kind"] for e in events}
+        assert kinds == {"location", "release"}, kinds  # paper-mass drops mass once
         assert 0 < counts["/scene/plan"] < n
         last_t = -1
         for schema, channel, message in rd.iter_messages(log_time_order=True):
@@ -66,8 +80,10 @@ def test_every_channel_has_its_schema_and_every_message_decodes(flight):
             assert set(d) <= set(props), (channel.topic, set(d) - set(props))
             assert message.log_time >= last_t
             last_t = message.log_time
-    md = {m.name: m.metadata for m in make_reader(open(path, "rb")).iter_metadata()}
+    with open(path, "rb") as fh:
+        md = {m.name: m.metadata for m in make_reader(fh).iter_metadata()}
     assert md["longline.flight"]["mission"] == "paper-mass" and "t_s" in md["longline.columns"]["columns"]
+    assert md["longline.flight"]["harness"] == "sim" and md["longline.flight"]["status"] == "completed"
 
 
 def test_samples_agree_with_log_csv(flight):
@@ -76,7 +92,7 @@ def test_samples_agree_with_log_csv(flight):
     from longline.records import mcap_log as ml
     from longline.records.columns import COLUMNS
 
-    out, path, columns, rows, _, summary = flight
+    out, path, columns, rows, _, summary, _ = flight
     assert columns == COLUMNS
     log = ml.read_mcap(path)
     assert log.columns == COLUMNS
@@ -89,16 +105,23 @@ def test_samples_agree_with_log_csv(flight):
                                                                 "/longline/cable", "/tf"]):
             per_topic.setdefault(ch.topic, []).append((msg.log_time, json.loads(msg.data)))
     t_ns = np.round(rows[:, c["t_s"]] * 1e9).astype(np.int64)
-    for i, (lt, d) in enumerate(per_topic["/quad/pose"]):
-        assert lt == t_ns[i]
+    by_t = {int(t): i for i, t in enumerate(t_ns)}  # each message is the row of its log_time
+    pose_rows, typed_rows = thinned(rows, columns, ml.POSE_RATE_HZ), thinned(rows, columns, ml.TYPED_RATE_HZ)
+    assert [by_t[lt] for lt, _ in per_topic["/quad/pose"]] == list(pose_rows)
+    for topic in ("/longline/mass", "/longline/location", "/longline/cable"):
+        assert [by_t[lt] for lt, _ in per_topic[topic]] == list(typed_rows), topic
+    for lt, d in per_topic["/quad/pose"]:
+        i = by_t[lt]
         p, q = d["pose"]["position"], d["pose"]["orientation"]
         assert (p["x"], p["y"], p["z"]) == tuple(rows[i, c["quad_x_m"]:c["quad_z_m"] + 1])
         assert (q["w"], q["x"], q["y"], q["z"]) == tuple(rows[i, c["att_w"]:c["att_z"] + 1])
-    for i, (_, d) in enumerate(per_topic["/longline/mass"]):
+    for lt, d in per_topic["/longline/mass"]:
+        i = by_t[lt]
         assert d["mass_est_kg"] == rows[i, c["mass_est_kg"]] and d["mass_true_kg"] == rows[i, c["mass_true_kg"]]
-    for i, (_, d) in enumerate(per_topic["/longline/location"]):
-        assert d["location"] == int(rows[i, c["location"]]) and d["name"]
-    for i, (_, d) in enumerate(per_topic["/longline/cable"]):
+    for lt, d in per_topic["/longline/location"]:
+        assert d["location"] == int(rows[by_t[lt], c["location"]]) and d["name"]
+    for lt, d in per_topic["/longline/cable"]:
+        i = by_t[lt]
         assert d["q"]["z"] == rows[i, c["q_z"]]
         assert d["angle_from_vertical_deg"] == pytest.approx(math.degrees(math.acos(min(1.0, rows[i, c["q_z"]]))))
     frames = {d["child_frame_id"] for _, d in per_topic["/tf"]}
@@ -106,13 +129,14 @@ def test_samples_agree_with_log_csv(flight):
     # the figures of summary.json from the MCAP's rows: the same flight
     assert log.rows[-1, c["mass_est_kg"]] == pytest.approx(summary["mass_final_estimate_kg"], rel=1e-8)
     assert int(log.rows[-1, c["location"]]) == summary["final_location"]
-    assert [e["text"] for e in log.events][:1] and all(e["kind"] == "location" for e in log.events)
+    locs = [e for e in log.events if e["kind"] == "location"]
+    assert locs == ml.location_events(columns, rows)
 
 
 def test_mcap_csv_round_trip_is_lossless(flight, tmp_path):
     from longline.records import mcap_log as ml
 
-    _, path, columns, rows, events, _ = flight
+    _, path, columns, rows, events, _, _ = flight
     n = ml.mcap_to_csv(path, tmp_path / "back.csv")
     assert n == len(rows)
     cols2, rows2 = ml.read_csv(tmp_path / "back.csv")
@@ -131,3 +155,17 @@ def test_unknown_values_are_null_and_read_back_as_nan(tmp_path):
     log = ml.read_mcap(tmp_path / "x.mcap")
     assert math.isnan(log.rows[0, 3]) and log.rows[1, 3] == 0.5
     assert log.events == [{"t_s": 0.005, "kind": "error", "text": "boom"}]
+
+
+def test_written_beside_the_plots_by_a_child_process(flight, tmp_path):
+    """``write_flight_mcap(background=True)`` (what a flight with plots does): the same file."""
+    from longline.records import mcap_log as ml
+    from longline.records.logfile import write_flight_mcap
+
+    out, path, columns, rows, events, summary, r = flight
+    (tmp_path / "log.csv").write_bytes((out / "log.csv").read_bytes())
+    wait = write_flight_mcap(r, tmp_path, summary, background=True)
+    assert wait() == tmp_path / "flight.mcap"
+    a, b = ml.read_mcap(path), ml.read_mcap(tmp_path / "flight.mcap")
+    assert np.array_equal(a.rows, b.rows, equal_nan=True) and a.events == b.events and a.meta == b.meta
+    assert a.counts == b.counts and a.channels == b.channels

@@ -12,7 +12,8 @@ catches up with the telemetry; release-load (0.02 kg) from the page makes the ma
 fall; a reload of the page (browser reconnect) shows the flight again; a screenshot goes to
 docs/img/web-monitor.png. The observer's page shows the same flight with every button
 disabled, and a command forged into its websocket is refused by the router's access control
-(the flight goes on, no landing). The operator lands from the page.
+(the flight goes on, no landing); that monitor is ``longline monitor --web``. The operator lands
+from the page.
 """
 
 from __future__ import annotations
@@ -108,14 +109,19 @@ def flight_mission(tmp: Path) -> Path:
 
 
 class WebMonitor:
-    def __init__(self, tmp: Path, name: str, endpoint: str, cred: Path, mission: Path):
+    """``python -m longline.tools.webmonitor`` (with the mission, for the planned route), or
+    ``longline monitor --web`` (``cli``)."""
+
+    def __init__(self, tmp: Path, name: str, endpoint: str, cred: Path, mission: Path, cli: bool = False):
         self.port = free_tcp_port()
         self.url = f"http://127.0.0.1:{self.port}/"
         self.log = tmp / f"webmonitor-{name}.log"
         self._fh = open(self.log, "w")
-        self.p = subprocess.Popen([PY, "-P", "-m", "longline.tools.webmonitor", "--zenoh", endpoint,
-                                   "--zenoh-credentials", str(cred), "--port", str(self.port), "--mission", str(mission)],
-                                  stdout=self._fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=ENV, cwd=ROOT)
+        zargs = ["--zenoh", endpoint, "--zenoh-credentials", str(cred), "--port", str(self.port)]
+        argv = ([PY, "-P", "-m", "longline", "monitor", "--web", *zargs] if cli else
+                [PY, "-P", "-m", "longline.tools.webmonitor", *zargs, "--mission", str(mission)])
+        self.p = subprocess.Popen(argv, stdout=self._fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=ENV,
+                                  cwd=ROOT)
 
     def text(self) -> str:
         return self.log.read_text(errors="replace")
@@ -175,7 +181,7 @@ def test_web_monitor_in_chromium_operator_and_viewer(tmp_path):
     comp = Proc.longline("companion", ["companion", "--mavlink", f"udpout://127.0.0.1:{udp}", "--vehicle", vehicle,
                  "--zenoh", sec.endpoint, "--zenoh-credentials", str(sec.cred["vehicle"])], tmp_path / "companion.log", env=ENV)
     op_web = WebMonitor(tmp_path, "operator", sec.endpoint, sec.cred["operator"], mission)
-    view_web = WebMonitor(tmp_path, "observer", sec.endpoint, sec.cred["observer"], mission)
+    view_web = WebMonitor(tmp_path, "observer", sec.endpoint, sec.cred["observer"], mission, cli=True)
     drivers, watcher = [], None
 
     def diag() -> str:

@@ -25,8 +25,10 @@ topic                       schema (encoding jsonschema) what
 ==========================  ==========================  ===========================================
 
 Frames: the paper's world frame (x forward/north, y left/west, z up), which Foxglove takes as is
-(right-handed, z up). Message times: ``log_time`` = ``t_s`` in nanoseconds. NaN (unknown) is
-written as JSON ``null``. Metadata records: ``longline.flight`` (``meta``, strings) and
+(right-handed, z up). Message times: ``log_time`` = ``t_s`` in nanoseconds. ``/longline/row``
+has every row; the 3-D channels are thinned to ``POSE_RATE_HZ`` (25), the typed ``/longline/*``
+ones to ``TYPED_RATE_HZ`` (50), which keeps writing a flight's file cheap (docs/logs.md,
+"Cost"). NaN (unknown) is written as JSON ``null``. Metadata records: ``longline.flight`` (``meta``, strings) and
 ``longline.columns`` (the column order).
 """
 
@@ -48,6 +50,8 @@ PLAN_PERIOD_S = 1.0
 ROUTE_MAX_POINTS = 600
 QUAD_SIZE_M = (0.35, 0.35, 0.08)
 LOAD_DIAMETER_M = 0.12
+POSE_RATE_HZ = 25.0  # /tf, /quad/pose, /load/pose, /scene (what a 3-D view needs)
+TYPED_RATE_HZ = 50.0  # /longline/cable, setpoint, mass, location (plots)
 
 _NUM = {"type": ["number", "null"]}
 _TIME = {"type": "object", "title": "time", "properties": {"sec": {"type": "integer", "minimum": 0},
@@ -154,9 +158,26 @@ class McapLog:
     counts: dict[str, int] = field(default_factory=dict)
 
 
-def _f(x: Any) -> float | None:
-    x = float(x)
-    return x if math.isfinite(x) else None
+_INF = (math.inf, -math.inf)
+
+try:  # orjson: ~10x faster than the standard encoder, NaN written as null
+    import orjson
+
+    def _dumps(obj: Any) -> bytes:
+        return orjson.dumps(obj)
+
+    def _dumps_row(columns: Sequence[str], vals: list[float]) -> bytes:
+        return orjson.dumps(dict(zip(columns, vals)))  # NaN and inf: null
+
+    _loads = orjson.loads
+except ImportError:  # pragma: no cover - the standard library (the values are already None for NaN)
+    def _dumps(obj: Any) -> bytes:
+        return json.dumps(obj, separators=(",", ":")).encode()
+
+    def _dumps_row(columns: Sequence[str], vals: list[float]) -> bytes:
+        return _dumps(dict(zip(columns, [None if x != x or x in _INF else x for x in vals])))
+
+    _loads = json.loads
 
 
 def _stamp(t_s: float) -> dict[str, int]:
@@ -190,15 +211,11 @@ def _color(r: float, g: float, b: float, a: float = 1.0) -> dict[str, float]:
     return {"r": r, "g": g, "b": b, "a": a}
 
 
-def _messages(r: dict, ts: float) -> list[tuple[str, dict]]:
-    """The per-row messages (everything but the plan and the events)."""
+def _pose_messages(r: dict, ts: float) -> list[tuple[str, dict]]:
+    """The 3-D channels of one row (``/tf``, ``/quad/pose``, ``/load/pose``, ``/scene``)."""
     stamp = _stamp(ts)
     quad_p, load_p = _v3(r, "quad_x_m", "quad_y_m", "quad_z_m"), _v3(r, "load_x_m", "load_y_m", "load_z_m")
     att = _quat(r, "att_w", "att_x", "att_y", "att_z")
-    qz = r.get("q_z")
-    angle = None if qz is None else math.degrees(math.acos(max(-1.0, min(1.0, qz))))
-    m_est, m_true = r.get("mass_est_kg"), r.get("mass_true_kg")
-    loc = int(r.get("location") or 0)
     scene = {"deletions": [], "entities": [
         _entity(ts, "quad", cubes=[{"pose": {"position": quad_p, "orientation": att},
                                     "size": dict(zip("xyz", QUAD_SIZE_M)), "color": _color(0.2, 0.4, 0.9)}]),
@@ -218,6 +235,16 @@ def _messages(r: dict, ts: float) -> list[tuple[str, dict]]:
         ("/quad/pose", {"timestamp": stamp, "frame_id": "world", "pose": {"position": quad_p, "orientation": att}}),
         ("/load/pose", {"timestamp": stamp, "frame_id": "world", "pose": {"position": load_p, "orientation": _IDENT}}),
         ("/scene", scene),
+    ]
+
+
+def _typed_messages(r: dict, ts: float) -> list[tuple[str, dict]]:
+    """The project's typed channels of one row (cable, setpoint, mass, location)."""
+    qz = r.get("q_z")
+    angle = None if qz is None else math.degrees(math.acos(max(-1.0, min(1.0, qz))))
+    m_est, m_true = r.get("mass_est_kg"), r.get("mass_true_kg")
+    loc = int(r.get("location") or 0)
+    return [
         ("/longline/cable", {"t_s": ts, "q": _v3(r, "q_x", "q_y", "q_z"), "q_d": _v3(r, "qd_x", "qd_y", "qd_z"),
                              "tension_n": r.get("tension_n"), "angle_from_vertical_deg": angle,
                              "psi_q": r.get("psi_q"), "cable_taut": r.get("cable_taut")}),
@@ -247,13 +274,28 @@ def _plan(t_s: float, route: list[dict], landing: dict | None) -> dict:
     return {"deletions": [], "entities": ents}
 
 
+def _keep(t_s: np.ndarray, rate_hz: float | None) -> np.ndarray:
+    """Which rows a channel thinned to ``rate_hz`` keeps: the first row of every 1/rate_hz
+    period of ``t_s``, and the last row (None or inf: every row)."""
+    keep = np.ones(len(t_s), dtype=bool)
+    if rate_hz is None or not math.isfinite(rate_hz) or len(t_s) < 2:
+        return keep
+    slot = np.floor(np.nan_to_num(t_s, nan=0.0) * rate_hz + 1e-6)
+    keep[1:] = slot[1:] != slot[:-1]
+    keep[-1] = True
+    return keep
+
+
 def write_mcap(path: Path, columns: Sequence[str], rows: Any, events: Iterable[dict] = (),
-               meta: dict[str, Any] | None = None) -> Path:
+               meta: dict[str, Any] | None = None, *, pose_rate_hz: float | None = POSE_RATE_HZ,
+               typed_rate_hz: float | None = TYPED_RATE_HZ) -> Path:
     """Write one flight to ``path`` (MCAP, zstd chunks). ``rows``: sequence of rows of
     ``columns`` (e.g. the rows of log.csv; must contain at least ``t_s`` and ``location``);
     ``events``: dicts with ``t_s`` (or ``t_us``), ``kind``, ``text``; ``meta``: strings stored as
     the ``longline.flight`` metadata record (non-strings are JSON-encoded); a ``landing`` entry
-    ``[x, y, z]`` (world, m) draws the landing point."""
+    ``[x, y, z]`` (world, m) draws the landing point. ``/longline/row`` has every row; the 3-D
+    channels are thinned to ``pose_rate_hz``, the typed ones to ``typed_rate_hz`` (None: every
+    row)."""
     from mcap.writer import Writer
 
     columns = tuple(columns)
@@ -276,6 +318,8 @@ def write_mcap(path: Path, columns: Sequence[str], rows: Any, events: Iterable[d
     evs = sorted(({"t_s": float(e["t_s"]) if "t_s" in e else float(e.get("t_us", 0)) / 1e6,
                    "kind": str(e.get("kind", "")), "text": str(e.get("text", ""))} for e in events),
                  key=lambda e: e["t_s"])
+    t_col = arr[:, ci["t_s"]] if arr.size else np.zeros(0)
+    keep_pose, keep_typed = _keep(t_col, pose_rate_hz), _keep(t_col, typed_rate_hz)
     with open(path, "wb") as fh:
         w = Writer(fh)
         w.start(profile="", library="longline")
@@ -283,25 +327,35 @@ def write_mcap(path: Path, columns: Sequence[str], rows: Any, events: Iterable[d
         ch = {topic: w.register_channel(topic, "json", sid[name]) for topic, name in TOPICS.items()}
         w.add_metadata("longline.columns", {"columns": ",".join(columns)})
         w.add_metadata("longline.flight", {k: v if isinstance(v, str) else json.dumps(v) for k, v in meta.items()})
+        add = w.add_message
 
         def put(topic: str, t_s: float, msg: dict) -> None:
             ns = max(0, int(round(t_s * 1e9)))
-            w.add_message(ch[topic], log_time=ns, publish_time=ns, data=json.dumps(msg).encode())
+            add(ch[topic], log_time=ns, publish_time=ns, data=_dumps(msg))
 
+        row_ch = ch["/longline/row"]
         ei = 0
         next_plan = -math.inf
-        for row in arr:
-            r = {c: _f(row[i]) for c, i in ci.items()}
-            ts = r["t_s"] or 0.0
+        for k, vals in enumerate(arr.tolist()):
+            ts = vals[ci["t_s"]]
+            ts = ts if math.isfinite(ts) else 0.0
             while ei < len(evs) and evs[ei]["t_s"] <= ts:
                 _put_event(put, evs[ei])
                 ei += 1
             if ts >= next_plan:
                 put("/scene/plan", ts, _plan(ts, route, landing_p))
                 next_plan = ts + PLAN_PERIOD_S
-            put("/longline/row", ts, r)
-            for topic, msg in _messages(r, ts):
-                put(topic, ts, msg)
+            ns = max(0, int(round(ts * 1e9)))
+            add(row_ch, log_time=ns, publish_time=ns, data=_dumps_row(columns, vals))
+            if not (keep_pose[k] or keep_typed[k]):
+                continue
+            r = dict(zip(columns, [None if x != x or x in _INF else x for x in vals]))
+            if keep_pose[k]:
+                for topic, msg in _pose_messages(r, ts):
+                    put(topic, ts, msg)
+            if keep_typed[k]:
+                for topic, msg in _typed_messages(r, ts):
+                    put(topic, ts, msg)
         for e in evs[ei:]:
             _put_event(put, e)
         w.finish()
@@ -333,8 +387,9 @@ def read_mcap(path: Path) -> McapLog:
         counts = {summary.channels[cid].topic: n for cid, n in summary.statistics.channel_message_counts.items()}
         rows: list[list[float]] = []
         events: list[dict[str, Any]] = []
-        for _schema, channel, message in rd.iter_messages(topics=["/longline/row", "/longline/event"]):
-            d = json.loads(message.data)
+        for _schema, channel, message in rd.iter_messages(topics=["/longline/row", "/longline/event"],
+                                                         log_time_order=False):  # written in time order
+            d = _loads(message.data)
             if channel.topic == "/longline/event":
                 events.append(d)
                 continue
@@ -350,6 +405,15 @@ def read_csv(path: Path) -> tuple[tuple[str, ...], np.ndarray]:
     with open(path, newline="") as fh:
         rd = csv.reader(fh)
         header = tuple(next(rd))
+        try:  # numpy's C parser (every cell a number or nan)
+            arr = np.loadtxt(fh, delimiter=",", dtype=float, ndmin=2)
+            if arr.size == 0 or arr.shape[1] == len(header):
+                return header, arr.reshape(-1, len(header))
+        except ValueError:
+            pass
+        fh.seek(0)
+        rd = csv.reader(fh)
+        next(rd)
         rows = [[float(x) if x.strip() else math.nan for x in row] for row in rd if row]
     return header, np.array(rows, dtype=float).reshape(-1, len(header))
 
@@ -368,9 +432,13 @@ def mcap_to_csv(mcap_path: Path, csv_path: Path) -> int:
 
 
 def csv_to_mcap(csv_path: Path, mcap_path: Path, events: Iterable[dict] = (),
-                meta: dict[str, Any] | None = None) -> Path:
-    """A log.csv (any flight's: sim, fly, companion) as an MCAP file (``write_mcap``)."""
+                meta: dict[str, Any] | None = None, add_location_events: bool = False) -> Path:
+    """A log.csv (any flight's: sim, fly, companion) as an MCAP file (``write_mcap``);
+    ``add_location_events``: add the location changes found in the rows to ``events``."""
     columns, rows = read_csv(csv_path)
+    events = list(events)
+    if add_location_events:
+        events += location_events(columns, rows)
     return write_mcap(mcap_path, columns, rows, events, meta)
 
 
@@ -385,3 +453,23 @@ def location_events(columns: Sequence[str], rows: Any) -> list[dict[str, Any]]:
             out.append({"t_s": float(b[it]), "kind": "location",
                         "text": f"location {int(a[il])} -> {int(b[il])} ({LOCATION_NAMES.get(int(b[il]), '?')})"})
     return out
+
+
+def _main(argv: list[str] | None = None) -> int:
+    """``python -m longline.records.mcap_log LOG.csv OUT.mcap`` with ``{"events": [...], "meta":
+    {...}, "location_events": bool}`` on stdin: ``csv_to_mcap`` in a process of its own (the
+    flight writers run it beside the plots, ``longline.records.logfile.write_flight_mcap``)."""
+    import sys
+
+    args = sys.argv[1:] if argv is None else argv
+    if len(args) != 2:
+        print("usage: python -m longline.records.mcap_log LOG.csv OUT.mcap  (JSON on stdin)", file=sys.stderr)
+        return 2
+    spec = json.loads(sys.stdin.read() or "{}")
+    csv_to_mcap(Path(args[0]), Path(args[1]), spec.get("events", ()), spec.get("meta"),
+                add_location_events=bool(spec.get("location_events")))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(_main())

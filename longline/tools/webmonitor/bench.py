@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import subprocess
 import tempfile
@@ -37,8 +38,8 @@ def fly(work: Path, mission: Path, with_page: bool, tag: str) -> dict:
     try:
         if with_page:
             port = free_tcp_port()
-            web = Proc("webmonitor", [PY, "-P", "-m", "longline.tools.webmonitor", "--zenoh", ep, "--port", str(port),
-                                      "--mission", str(mission)], work / "web.log")
+            web = Proc.longline("webmonitor", ["monitor", "--web", "--zenoh", ep, "--port", str(port),
+                                               "--vehicle", f"bench-{tag}"], work / "web.log")
             procs.append(web)
             wait_until(lambda: "serving http" in web.text(), 60, "the web monitor", web.text)
             from selenium import webdriver
@@ -56,12 +57,14 @@ def fly(work: Path, mission: Path, with_page: bool, tag: str) -> dict:
                                            "--vehicle", f"bench-{tag}", "--zenoh", ep, "--mission", str(mission),
                                            "--start", "--exit-when-done", "--out", str(out)], work / "companion.log")
         procs.append(comp)
+        load0 = os.getloadavg()[0]
         comp.wait(400)
         s = json.loads((out / "summary.json").read_text())
         samples = driver.execute_script("return window.longline.samples.length") if driver else None
         return {"with_page": with_page, "deadline_misses": s["deadline_misses"], "control_periods": s["control_periods"],
                 "miss_pct": round(100.0 * s["deadline_misses"] / max(1, s["control_periods"]), 3),
-                "status": s["status"], "page_samples": samples}
+                "status": s["status"], "page_samples": samples,
+                "load_avg_1min": [round(load0, 2), round(os.getloadavg()[0], 2)]}
     finally:
         if driver is not None:
             driver.quit()
@@ -88,7 +91,9 @@ def main(argv: list[str] | None = None) -> int:
     for with_page in (False, True):
         sel = [r for r in rows if r["with_page"] == with_page]
         print(f"{'with' if with_page else 'without'} the page: {sum(r['deadline_misses'] for r in sel)} misses of "
-              f"{sum(r['control_periods'] for r in sel)} control periods")
+              f"{sum(r['control_periods'] for r in sel)} control periods; per flight "
+              f"{[r['deadline_misses'] for r in sel]}; load average (1 min) at start/end "
+              f"{[r['load_avg_1min'] for r in sel]}")
     return 0
 
 

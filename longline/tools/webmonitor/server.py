@@ -305,13 +305,13 @@ class Hub:
 
         s = self.session
         if s is None:
-            return {"ok": False, "message": f"no Zenoh session ({self.zenoh_status})"}
+            return {"ok": False, "no_reply": True, "message": f"no Zenoh session ({self.zenoh_status})"}
         try:
             return query(s, f"longline/{vehicle}/cmd", json.dumps(body), QUERY_TIMEOUT_S)
         except Denied as e:
             return {"ok": False, "refused_by": "router", "message": f"refused by the router's access control: {e}"}
         except NoVehicle as e:
-            return {"ok": False, "message": str(e)}
+            return {"ok": False, "no_reply": True, "message": str(e)}
 
 
 def _cmd_body(msg: dict[str, Any]) -> dict[str, Any] | str:

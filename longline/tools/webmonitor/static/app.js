@@ -139,7 +139,7 @@ function renderNumbers() {
   set("v-t", fmt(s.t_us / 1e6, 2, "s") + (s.t_s != null ? ` (flight ${s.t_s.toFixed(2)} s)` : ""), { tUs: s.t_us });
   set("v-mass-est", fmt(s.mass_est_kg, 4, "kg"), { value: s.mass_est_kg ?? "" });
   set("v-mass-true", fmt(s.mass_true_kg, 4, "kg"), { value: s.mass_true_kg ?? "" });
-  set("v-tension", fmt(s.tension_n, 3, "N"));
+  set("v-tension", fmt(s.tension_n, 3, "N") + (s.cable_taut === 0 ? " (slack)" : s.cable_taut === 1 ? " (taut)" : ""));
   set("v-angle", fmt(angleDeg(s), 2, "deg"));
   set("v-thrust", fmt(s.thrust_n, 3, "N"));
   set("v-err", fmt(s.load_pos_err_m, 3, "m"));
