@@ -129,11 +129,12 @@ def _paper(name: str, file: str, path: str, values, symbol, unit, fmt, figure, p
                     panels)
 
 
-#: the robustness grid; the axes are data: a field moving in the mission changes a path string
+#: the robustness grid's heat-map axes (its full definition, both controllers, the initial mass
+#: guess, gusts, link latency and loss: ``longline.tools.robustness``, which flies it)
 ROBUSTNESS_AXES: tuple[Axis, ...] = (
     Axis("vehicle.load_mass_kg", (0.02, 0.05, 0.1, 0.2, 0.3), "m_l", "kg", ".2f", "m"),
     Axis("betas.cruise_speed_m_s", (0.25, 1.0, 2.0, 3.5), "v", "m/s", ".2f", "v"),
-    Axis("plant.wind.mean_speed_m_s", (0.0, 1.0, 2.0), "wind", "m/s", ".1f", "w"),
+    Axis("plant.wind.mean_speed_m_s", (0.0, 2.5, 5.0), "wind", "m/s", ".1f", "w"),
     Axis(MISMATCH, (0.8, 1.0, 1.2), "mismatch", "", ".1f", "k"),
 )
 
@@ -147,7 +148,8 @@ SWEEPS: dict[str, SweepDef] = {
                          tuple(p for p in PANELS if p[1] in ("load_vx_m_s", "load_x_m",
                                                               "mass_est_kg", "location"))),
     "robustness": SweepDef("robustness", "robustness.yaml", ROBUSTNESS_AXES,
-                           "landing error and success over mass × speed × wind × model mismatch",
+                           "paper vs robust over mass × mass guess × speed × wind+gusts × mismatch × "
+                           "link latency × loss (longline.tools.robustness)",
                            "heatmap", expect_all_stable=False),
 }
 
@@ -334,7 +336,7 @@ def fly_one(m: Mission, keep_log: bool) -> RunOutput:
     (written to a scratch directory on the worker, then read back)."""
     r = sim.run(m)
     with tempfile.TemporaryDirectory(prefix="longline-run-") as d:
-        summary = write_outputs(r, Path(d), plot=False)
+        summary = write_outputs(r, Path(d), plot=False, mcap=False)  # a sweep keeps CSV; `longline log --to-mcap` converts
         files = {p.name: p.read_bytes() for p in sorted(Path(d).iterdir()) if p.is_file()}
     return RunOutput(m.name, summary, files, r.log if keep_log else None)
 
@@ -479,7 +481,7 @@ def resolve(name: str | SweepDef) -> SweepDef:
 
 def run_sweep(name: str | SweepDef, out: Path, jobs: int | None = None, progress: bool = True,
               dask: str | None = None, dask_timeout_s: float = DASK_TIMEOUT_S,
-              mission: Path | None = None) -> dict[str, Any]:
+              mission: Path | None = None, grid: str | None = None) -> dict[str, Any]:
     """Run sweep ``name`` (or a :class:`SweepDef`) into ``out``; returns the ``sweep.json``
     content. ``dask``: a scheduler address, else a local pool of ``jobs`` processes.
     ``mission``: another base mission file. Raises ``SweepError`` (bad definition / input) or
@@ -491,6 +493,12 @@ def run_sweep(name: str | SweepDef, out: Path, jobs: int | None = None, progress
         raise SweepError(f"dask timeout must be a positive number of seconds, got {dask_timeout_s}")
     if dask is not None:
         dask = check_address(dask)
+    if sd.name == "robustness" and sd is SWEEPS["robustness"]:  # both controllers, sampled or full
+        from longline.tools import robustness
+
+        return robustness.run(out, jobs, progress, dask, dask_timeout_s, mission, grid or "default")
+    if grid is not None:
+        raise SweepError(f"--grid: only the robustness sweep has a grid choice, not {sd.name}")
     points = plan(sd, base_mission(sd, mission))
     flown = [p for p in points if p.mission is not None]
     keep_log = sd.plot == "overlay"
