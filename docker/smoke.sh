@@ -58,12 +58,14 @@ status() { longline cmd status --vehicle "$vehicle" --zenoh "$zenoh" --timeout-s
 longline mission upload mission/examples/paper-mass.yaml --vehicle "$vehicle" --zenoh "$zenoh"
 longline cmd start --vehicle "$vehicle" --zenoh "$zenoh"
 t_fly=$(date +%s)
-until "${compose[@]}" exec -T companion test -s /data/flight/summary.json 2>/dev/null; do
+# a long-running companion writes one folder per flight under --out (/data/flight/<UTC>-<mission>/)
+newest='f=$(ls -d /data/flight/*/ 2>/dev/null | sort | tail -1); test -n "$f" && test -s "${f}summary.json"'
+until "${compose[@]}" exec -T companion sh -c "$newest" 2>/dev/null; do
   deadline $(( t_fly + 240 )) "no landing (summary.json) within 240 s; last status: $(status)"
   sleep 3
 done
 say "first landing $(( $(date +%s) - t_fly )) s after start ($(( $(date +%s) - t_up )) s after up)"
-"${compose[@]}" exec -T companion cat /data/flight/summary.json > /tmp/longline-smoke-summary.json
+"${compose[@]}" exec -T companion sh -c 'cat "$(ls -d /data/flight/*/ | sort | tail -1)summary.json"' > /tmp/longline-smoke-summary.json
 python3 - /tmp/longline-smoke-summary.json <<'PY'
 import json, sys
 s = json.load(open(sys.argv[1]))

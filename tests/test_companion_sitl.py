@@ -439,13 +439,18 @@ def test_sigterm_in_flight_holds_lands_and_writes_the_outputs(rig, tmp_path):
     assert "stopped (signal): hold, then land" in text and "landing (stopped (signal))" in text, text[-2000:]
     print(f"\nSIGTERM -> companion exited {rc} after {exit_wall:.1f} s wall")
     assert rc in (0, 1), "exited by itself (1: the flight was aborted), not by the signal"
-    s = json.loads((out / "summary.json").read_text())
+    # a companion that keeps running writes one folder per flight and an index (docs/companion.md)
+    flights = sorted(p for p in out.iterdir() if p.is_dir())
+    assert len(flights) == 1 and flights[0].name.endswith("-paper-mass"), flights
+    fdir = flights[0]
+    assert fdir.name in (out / "flights.csv").read_text()
+    s = json.loads((fdir / "summary.json").read_text())
     assert s["status"] == "aborted" and s["harness"] == "mavlink"
     assert 4 in s["locations_visited"] and s["final_location"] == 5
-    with open(out / "log.csv") as fh:
+    with open(fdir / "log.csv") as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) > 10 and float(rows[-1]["t_s"]) == pytest.approx(s["sim_time_s"], abs=1e-6)
-    assert (out / "plots.png").stat().st_size > 0
+    assert (fdir / "plots.png").stat().st_size > 0
 
 
 # ------------------------------------------------------------------------------ 7. real time

@@ -29,7 +29,6 @@ from __future__ import annotations
 import math
 import queue
 import signal
-import sys
 import time
 from pathlib import Path
 from typing import Any, Callable
@@ -38,8 +37,9 @@ from companion import ground_ops
 from companion.controller import Measurement, companion_init, companion_step
 from companion.node import request as rq
 from companion.node.ardupilot_flight import ArduPilotFlight
+from companion.node.flights import ManyFlights
+from companion.node.lifecycle import BootWatch, OverrunMonitor
 from companion.node.mavlink_link import M, MavlinkLink
-from companion.node.lifecycle import BootWatch, OverrunMonitor, PlacementError, place_mission
 from companion.node.measure import LoadMeasurement
 from companion.node.mission_download import DEFERRED, AutopilotMission
 from companion.node.profiles import PROFILES, Profile, land_custom_mode, mode_name
@@ -64,7 +64,7 @@ ACK_HOLD_S = 0.2
 ABORT_HOLD_S = 2.0
 
 
-class Companion:
+class Companion(ManyFlights):
     def __init__(self, link: MavlinkLink, vehicle: str, profile: str = "longline",
                  rate_hz: float | None = None, out_dir: Path | None = None,
                  bus: Any = None, exit_when_done: bool = False,
@@ -141,6 +141,7 @@ class Companion:
         try:
             return r.done.get(timeout=timeout)
         except queue.Empty:
+            r.abandoned = True
             return False, "companion busy: no answer within the timeout"
 
     def _serve_requests(self) -> None:
@@ -249,6 +250,7 @@ class Companion:
         self.reason = ""
         self.location = 0
         self.record.clear(self.mission)
+        self._choose_heading()
         self.fired = [False] * len(self.mission.events)
         self.in8_since_us = None
         self.landing_cmd_sent = False
@@ -308,8 +310,9 @@ class Companion:
 
     def _busy_tick(self) -> None:
         if not self.link.view.armed:
-            self.phase = "idle"
-            self.event("phase", f"idle: the vehicle found busy is disarmed ({self.vehicle_text()})")
+            # --exit-when-done: a flight of this process that ended busy (a lost link) is over too
+            self.phase = "done" if self.exit_when_done and self.record.result is not None else "idle"
+            self.event("phase", f"{self.phase}: the vehicle found busy is disarmed ({self.vehicle_text()})")
             return
         key = self._busy_key()
         if key != self._busy_seen:
@@ -338,7 +341,9 @@ class Companion:
     # ---------------------------------------------------------------- the loop
     def step(self, timeout: float = 0.01) -> None:
         """One pass of the loop: receive (waiting up to ``timeout`` s), serve requests, tick."""
-        self.apm.feed(self.link.poll(timeout))
+        msgs = self.link.poll(timeout)
+        self._count_reports(msgs)  # the overrun monitor's reports (flights.py)
+        self.apm.feed(msgs)
         self._serve_requests()
         self.apm.tick()
         self._tick()
@@ -386,6 +391,12 @@ class Companion:
             self._link_lost = False
             self.event("link", f"autopilot heartbeat back: vehicle {'armed' if view.armed else 'disarmed'}, "
                                f"mode {mode_name(self.profile, view.custom_mode)}; not resuming the mission")
+            why = self._boot_check()
+            if why is not None:  # a new boot behind the lost link (a restarted plant)
+                if self._lost_phase in ("starting", "flying", "landing"):
+                    self.phase = self._lost_phase
+                self._vehicle_rebooted(why)
+                return
             if not view.armed and self._lost_phase in ("starting", "flying", "landing"):
                 if self._lost_phase != "landing" and self.status == "flying":
                     self.status, self.reason = "link-lost", "autopilot heartbeat lost in flight"
@@ -509,17 +520,20 @@ class Companion:
             self.record.open(self.mission, su.control_dt_s)
             self._overrun = OverrunMonitor(dt_c)
             self._overrun.start(t_us, time.monotonic())
+            self._cpu0 = time.process_time()  # the flight's CPU time (docs/performance.md)
             self.event("phase", f"flying: offboard engaged, mission clock started (vehicle t = {t_us / 1e6:.6f} s)"
                        + (f"; flight folder {self.record.out_dir}" if self.record.per_flight else ""))
         else:
             self.ctrl_periods += 1
             if dt > 1.5 * dt_c:
                 self.deadline_misses += int(round(dt / dt_c)) - 1  # periods lost
-            warning = self._overrun.step(dt, t_us, time.monotonic())
+            warning = self._overrun.step(dt, t_us, time.monotonic(), self._reports_rx)
             if warning is not None:
                 self._warn_overrun(warning)
         self.t_ctrl_us = t_us
+        self._reports_rx = 0
         self.cst, sp, dg = companion_step(self.cst, meas, dt, su.cc)
+        sp = self._headed(sp)  # a vehicle resting off the track keeps its heading (flights.py)
         self._send(t_us, sp)
         self._log_row(t_us, meas, sp, dg)
         self._mission_logic(t_us, meas, dg)
@@ -531,6 +545,7 @@ class Companion:
         su, view = self.setup, self.link.view
         st0 = companion_init(meas, su.m_hat0, su.cc)
         _, sp, _ = companion_step(st0, meas, dt_c, su.cc)
+        sp = self._headed(sp)
         self.t_ctrl_us = t_us
         self._send(t_us, sp)
         pend = self.link.pending
@@ -608,7 +623,10 @@ class Companion:
                 if x >= (ev.at_time_s if ev.at_time_s is not None else ev.at_load_along_m):
                     self.fired[i] = True
                     self.record.mark_release(i)
-                    self._release(-ev.mass_change_kg, f"mission event {i}")
+                    left = m.vehicle.load_mass_kg + sum(e.mass_change_kg for j, e in enumerate(m.events)
+                                                        if self.fired[j])
+                    # the whole load (mission.schema's rule allowed it): open the gripper (param3 0)
+                    self._release(0.0 if left <= 1e-9 else -ev.mass_change_kg, f"mission event {i}")
         loc = dg.ref.loc
         if loc != self.location:
             self.event("location", f"location {self.location} -> {loc}")
@@ -655,6 +673,8 @@ class Companion:
                  "control_periods": self.ctrl_periods, "reason": self.reason or None}
         if self._overrun is not None:  # this flight's own counts (lifecycle.OverrunMonitor)
             extra.update(self._overrun.figures())
+        if getattr(self, "_cpu0", None) is not None:
+            extra["cpu_time_s"] = round(time.process_time() - self._cpu0, 3)
         if self.ap is not None:
             extra.update(self.ap.summary_extra())
         return extra
@@ -663,7 +683,7 @@ class Companion:
         status = self.status if self.status != "flying" else "completed"
         if status == "completed" and self._overrun is not None and self._overrun.overran():
             self.reason = self.reason or (f"{100 * self._overrun.late_fraction:.1f} % of the control periods "
-                                          "lost (limit 5 %)")
+                                          "skipped: the loop fell behind (limit 5 %)")
             return "overran"
         return status
 
@@ -685,70 +705,6 @@ class Companion:
         """On exit: the flight in progress (or the last one, if it was not written yet)."""
         self.record.close(self.phase in ("starting", "flying", "landing", "link-lost"), self._end_status(),
                           time.perf_counter() - self._wall0, self._record_extra())
-
-    # ---------------------------------------------------------------- many flights (lifecycle)
-    def _place_for_start(self) -> None:
-        """``start``: the uploaded mission placed where the load rests (``lifecycle.place_mission``:
-        translated when it rests over 0.5 m from the start, unless the mission is absolute)."""
-        p_l = self.link.view.p_l
-        if self.uploaded is None or p_l is None or self.phase != "idle":
-            return  # check_start says why not
-        try:
-            m, off = place_mission(self.uploaded, p_l)
-        except PlacementError as e:
-            raise RequestError(str(e)) from None
-        if m is not self.mission:
-            self.mission, self.setup = m, control_setup(m)
-        if off is not None:
-            lp = m.landing
-            self.event("mission", f"mission {m.name!r} placed where the load rests: translated by "
-                                  f"({off[0]:.2f}, {off[1]:.2f}) m, start ({m.start.x_m:.2f}, {m.start.y_m:.2f}), "
-                                  f"landing point ({lp.x_m:.2f}, {lp.y_m:.2f})")
-
-    def _warn_overrun(self, text: str) -> None:
-        """Live: a Zenoh event of kind ``overrun`` and a line on stderr (rate-limited by the monitor)."""
-        print(f"[companion] WARNING {text}", file=sys.stderr, flush=True)
-        self.event("overrun", text)
-
-    def _boot_check(self) -> str | None:
-        view = self.link.view
-        for name, t_us in (("attitude", view.att_t_us), ("position", view.pos_t_us), ("load", view.load_t_us)):
-            why = self._boot.seen(name, t_us)
-            if why is not None:
-                return why
-        return None
-
-    def _vehicle_rebooted(self, why: str) -> None:
-        """The autopilot's clock went back (a restarted plant, a rebooted autopilot): a new vehicle.
-        A flight in progress ends (``link-lost``, its record written); nothing of the old boot
-        is kept (stamps, streams asked for, parameters, the thrust scale, pending commands); the
-        companion connects again as at start-up: idle (or vehicle-busy if it is armed)."""
-        in_flight = self.phase in ("starting", "flying", "landing") and not self._busy_landing
-        self.event("vehicle", f"the autopilot rebooted: {why}; connecting to it as a new vehicle")
-        if in_flight:
-            if self.status in ("flying", "landed-early", "aborted", "completed", "timeout"):
-                self.status = "link-lost"
-            self.reason = f"the autopilot rebooted in flight ({why})"
-            self._complete()
-        view, link = self.link.view, self.link
-        view.att_t_us = view.pos_t_us = view.load_t_us = -1
-        view.p_l = view.v_l = view.p_q = view.v_q = view.quat = None
-        view.params.clear()
-        link.pending.clear()
-        link.quad_history.clear()
-        link.new_load = False
-        self.link_setup.param_set_sent = False
-        self.max_thrust_n = None
-        self.t_ctrl_us = -1
-        self._meas = LoadMeasurement()
-        self._last_sp = None
-        self.landing_cmd_sent = False
-        self.abort_land_at = None
-        self._landing_since_us = None
-        self._busy_landing = False
-        self._boot.clear()
-        if self.phase != "done":
-            self.phase = "connecting"
 
     def _publish_state(self, t: int) -> None:
         if self.bus is None:

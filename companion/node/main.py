@@ -22,7 +22,7 @@ def run_companion(mavlink_url: str, vehicle: str, profile: str, mission: Mission
     """``set_params``: the companion may set the ArduPilot parameters it needs (GUID_OPTIONS bit
     3); also ``LONGLINE_SET_PARAMS=1``. An ArduPilot refusal (GUID_OPTIONS, no payload) raises
     ``RequestError`` once the process has ended (exit 2 from the CLI)."""
-    warm_up()
+    warm_up(mission)
     # ArduPilot's GCS failsafe counts heartbeats of MAV_GCS_SYSID (255) only (docs/ardupilot.md)
     link = MavlinkLink(mavlink_url, load_source=load_source, signing_key=signing_key,
                        source_system=255 if profile == "ardupilot" else 1)
@@ -34,6 +34,10 @@ def run_companion(mavlink_url: str, vehicle: str, profile: str, mission: Mission
     comp = Companion(link, vehicle, profile, rate_hz=rate_hz, out_dir=out_dir, bus=bus,
                      exit_when_done=exit_when_done, load_rate_hz=load_rate_hz, load_key=load_key,
                      set_params=set_params)
+    if out_dir is not None:  # docs/companion.md "Flight folders"
+        where = (f"the flight is written to {out_dir}" if exit_when_done else
+                 f"each flight is written to a folder under {out_dir} (index {out_dir / 'flights.csv'})")
+        print(f"[companion] {where}", flush=True)
     if bus is not None:
         bus.attach(comp)
     try:
@@ -53,11 +57,13 @@ def run_companion(mavlink_url: str, vehicle: str, profile: str, mission: Mission
             bus.close()
 
 
-def warm_up() -> None:
+def warm_up(mission: Mission | None = None) -> None:
     """Load (or compile) the control law before connecting, so that the first control step does
     not stall the loop for seconds (which would look like a lost link). The law runs on the
     measurement of the vehicle at rest on an example mission's start (``mission.compile``): no
-    plant, no simulator."""
+    plant, no simulator. With ``mission`` its own configuration is compiled too (the robust
+    controller and the ground locations are other compiled paths: on ArduPilot a first-use
+    compile stalled the first flying step for 2 s and the vehicle crashed)."""
     import math
 
     from longline.base.cable import cable_propagate_to
@@ -82,6 +88,16 @@ def warm_up() -> None:
     q, w, _ = cable_propagate_to(meas.q, meas.w_c, 0, 2000, b3, sp.thrust_n, cc.load.m_q, cc.load.l,
                                  PROPAGATE_STEP_US)
     v.axpy(-cc.load.l, v.cross(w, q), meas.p_q)
+    if mission is not None:
+        cc = companion_const(mission)
+        meas = start_measurement(mission, cc)._replace(tension_n=1.0)
+        st = companion_init(meas, 0.0, cc)
+        for _ in range(2):
+            st, sp, dg = companion_step(st, meas, 0.02, cc)
+        companion_row(0.0, meas, sp, dg, meas.p_q, meas.v_q, meas.w_c, math.nan, math.nan)
+        from companion.node import ardupilot_link
+
+        ardupilot_link.warm_up()
 
 
 def _req(kind: str, payload: Any):

@@ -84,7 +84,8 @@ def sweep(name: Annotated[SweepName, typer.Argument(help="paper-mass, paper-velo
           jobs: Annotated[Optional[int], typer.Option(min=1, help="local worker processes (default: all cores)")] = None,
           dask: Annotated[Optional[str], typer.Option("--dask", help="run on the Dask cluster whose scheduler is at this address (tcp://HOST:PORT)")] = None,
           dask_timeout_s: Annotated[float, typer.Option(min=0.1, max=600.0, help="--dask: give up if the scheduler does not answer within this time")] = 10.0,
-          mission: Annotated[Optional[Path], typer.Option(help="base mission file instead of the sweep's example")] = None) -> None:
+          mission: Annotated[Optional[Path], typer.Option(help="base mission file instead of the sweep's example")] = None,
+          grid: Annotated[Optional[str], typer.Option(help="robustness: default (a seeded Latin hypercube, minutes) or full (every level)")] = None) -> None:
     """Run a sweep: one mission flown over a grid of parameter values, on a local process pool or
     a Dask cluster. Exit 0 ok, 1 a run failed (or, for the paper's sweeps, was not stable),
     2 bad input, 3 the Dask scheduler is not reachable."""
@@ -95,7 +96,7 @@ def sweep(name: Annotated[SweepName, typer.Argument(help="paper-mass, paper-velo
         raise typer.Exit(EXIT_BAD_INPUT)
     try:
         table = run_sweep(name.value, _out_dir(out_dir), jobs=jobs, dask=dask, dask_timeout_s=dask_timeout_s,
-                          mission=mission)
+                          mission=mission, grid=grid)
     except SweepError as e:
         err.print(f"[red]error:[/red] {escape(str(e))}")
         raise typer.Exit(EXIT_BAD_INPUT) from None
@@ -104,6 +105,8 @@ def sweep(name: Annotated[SweepName, typer.Argument(help="paper-mass, paper-velo
         raise typer.Exit(EXIT_NOT_REACHABLE) from None
     for t in _sweep_tables(table):
         out.print(t)
+    for line in table.get("verdict", {}).values():
+        out.print(escape(line))
     sd = SWEEPS[name.value]
     err.print(f"wrote {escape(str(out_dir))}/sweep.json, {'heatmap' if sd.plot == 'heatmap' else 'plots'}.png "
               "and one folder per flown run")
