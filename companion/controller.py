@@ -343,6 +343,9 @@ def robust_step(st, meas, dt_in, cc):
         airborne = h_m > cc.ground.liftoff_detect_m
         if not airborne or not go.taut(meas.p_l, meas.p_q, lc.l, cc.ground) or _ground_loc(auto.loc):
             frozen = True
+    touching = auto.loc >= am.L_R0F and auto.loc <= am.FA_HLZ and h_m <= rc.landing_freeze_m
+    if touching:
+        frozen = True  # touching down: the cable unloads, the estimate says nothing (docs §5)
     if (sat > 0 and rate > 0.0) or (sat < 0 and rate < 0.0):
         frozen = True
     m_new = st.m_hat if frozen else mass_update(st.m_hat, rate, dt, lc)
@@ -355,7 +358,9 @@ def robust_step(st, meas, dt_in, cc):
     low_s = rb.low_s
     if not released:
         tmp = RobustState(i_f, d_hat, acc_f, m_peak, low_s, False, 0.0, off_p, off_v, n_gaps, 0)
-        low_s, now = release_step(tmp, m_new, meas.tension_n, airborne and not _ground_loc(auto.loc), dt, rc)
+        # not in lift-off (a slow source's tension is still the ground's) nor touching down
+        flying = airborne and not _ground_loc(auto.loc) and auto.loc != am.LO and not touching
+        low_s, now = release_step(tmp, m_new, meas.tension_n, flying, dt, rc)
         if now:  # switch: the quad reference starts where the quad is (no force step)
             released = True
             t_rel = 0.0

@@ -157,12 +157,18 @@ class RobustParams(Params):
                                         "(horizontal, needs the tension; None: off)")
     release_mass_kg: float = param(0.006, "kg", gt=0.0, le=10.0, doc="full release: m_hat below this ...")
     release_tension_n: float = param(0.05, "N", gt=0.0, le=100.0, doc="... and the tension below this ...")
-    release_time_s: float = param(0.1, "s", gt=0.0, le=10.0, doc="... for this long")
+    release_time_s: float = param(0.3, "s", gt=0.0, le=10.0,
+                                  doc="... for this long (longer than the period of a 10 Hz tension "
+                                      "source: one held low sample is not a release)")
     switch_tau_s: float = param(1.0, "s", gt=0.0, le=60.0,
                                 doc="after a release the quad reference's offset decays with this")
     dt_max_s: float = param(0.05, "s", gt=0.0, le=1.0, doc="largest step of integrators and filters")
     dt_gap_s: float = param(0.05, "s", gt=0.0, le=10.0,
                             doc="a control period longer than this re-primes the derivative filters")
+    landing_freeze_m: float = param(0.1, "m", ge=0.0, le=10.0,
+                                    doc="landing (locations 6-8): the mass estimate stops integrating "
+                                        "once the load is this close to the ground (a load touching "
+                                        "down unloads the cable: the estimate would follow it down)")
 
 
 def check_robust(c: "CompanionParams") -> None:

@@ -48,6 +48,7 @@ class RobustConst(NamedTuple):
     switch_tau_s: float  # quad-only loop: the offset at the switch decays with this
     dt_max_s: float  # integrators and filters never step further than this
     dt_gap_s: float  # a period longer than this re-primes the derivative filters
+    landing_freeze_m: float  # landing: the mass estimate stops this close to the ground
 
 
 class RobustState(NamedTuple):
@@ -65,7 +66,7 @@ class RobustState(NamedTuple):
 
 
 ROBUST_OFF = RobustConst(False, 2.4, 1.0, math.inf, 0.02, 0.5, 1.5, 0.6, 0.3, 0.9, math.inf,
-                         0.05, math.inf, 0.005, 0.03, 0.2, 1.0, 0.05, 0.05)
+                         0.05, math.inf, 0.005, 0.03, 0.2, 1.0, 0.05, 0.05, 0.0)
 
 
 @njit
@@ -225,4 +226,4 @@ def robust_const(c, realistic: bool) -> RobustConst:
                        inf if r.tension_tau_s is None else r.tension_tau_s, r.accel_tau_s,
                        inf if r.dob_tau_s is None else r.dob_tau_s,
                        r.release_mass_kg, r.release_tension_n, r.release_time_s, r.switch_tau_s,
-                       r.dt_max_s, r.dt_gap_s)
+                       r.dt_max_s, r.dt_gap_s, r.landing_freeze_m)

@@ -195,6 +195,45 @@ class SensorParams(Params):
     load_velocity_bias_m_s: Vec3Param = _vec3("m/s", "load tracker velocity bias (world)")
     latency_s: float = param(0.0, "s", ge=0.0, le=1.0, doc="every report shows the state this long ago")
     seed: int = param(2, "-", ge=0, le=2**31 - 2, doc="seed of the sensor-noise stream")
+    load_rate_hz: float | None = param(None, "Hz", gt=0.0, le=1000.0,
+                                       doc="in-process simulator: the load tracker gives fixes at this "
+                                           "rate (its noise: load_position/velocity_noise_std_*) into the "
+                                           "companion's cable-state EKF, as a slow source does in the "
+                                           "companion process; None: the load's state in every report")
+    load_latency_s: float = param(0.0, "s", ge=0.0, le=0.2,
+                                  doc="with load_rate_hz: age of a load fix when it arrives")
+    load_fix_velocity: bool = param(True, "-", doc="with load_rate_hz: the fixes carry the load's velocity")
+
+    @model_validator(mode="after")
+    def _fix_age(self) -> "SensorParams":
+        if self.load_rate_hz is not None and self.load_latency_s - self.latency_s > 0.2:
+            raise ValueError(f"load_latency_s {self.load_latency_s:g} s is more than 0.2 s older than the "
+                             f"quad's reports (latency_s {self.latency_s:g} s): the estimator's history "
+                             "would not reach back")
+        return self
+
+
+class LinkParams(Params):
+    """The companion -> autopilot setpoint link of the in-process simulator (realistic plant):
+    each setpoint is delayed and possibly lost as ``longline.sim.faultmodel.FaultModel`` draws it
+    (the same model as ``longline proxy``, in order: fifo); the autopilot holds the newest one
+    delivered. Zero by default (every setpoint at once)."""
+
+    latency_ms: float = param(0.0, "ms", ge=0.0, le=1000.0, doc="mean one-way delay of a setpoint")
+    jitter_ms: float = param(0.0, "ms", ge=0.0, le=1000.0,
+                             doc="delay spread (smooth in time, order kept); at most latency_ms")
+    loss_probability: float = param(0.0, "1", ge=0.0, le=0.5, doc="probability that a setpoint is lost")
+    seed: int = param(0, "-", ge=0, le=2**31 - 2, doc="seed of the link's draws")
+
+    @model_validator(mode="after")
+    def _jitter(self) -> "LinkParams":
+        if self.jitter_ms > self.latency_ms:
+            raise ValueError(f"jitter_ms {self.jitter_ms:g} exceeds latency_ms {self.latency_ms:g}")
+        return self
+
+    @property
+    def on(self) -> bool:
+        return self.latency_ms > 0.0 or self.loss_probability > 0.0
 
 
 class RealismParams(Params):
@@ -208,6 +247,7 @@ class RealismParams(Params):
     wind: WindParams = WindParams()
     drag: DragParams = DragParams()
     sensors: SensorParams = SensorParams()
+    link: LinkParams = LinkParams()
 
 
 class RealConst(NamedTuple):

@@ -191,20 +191,21 @@ def test_cli_bad_dask_flags(key, tmp_path):
 
 
 def test_robustness_definition():
+    # issue 12: the grid grew (both controllers, mass guess, gusts, link latency and loss), and is
+    # flown by longline.tools.robustness (tests/test_robustness_sweep.py); the heat-map axes remain
     axes = {a.path: a.values for a in S.SWEEPS["robustness"].axes}
     assert axes["vehicle.load_mass_kg"] == (0.02, 0.05, 0.1, 0.2, 0.3)
     assert axes["betas.cruise_speed_m_s"] == (0.25, 1.0, 2.0, 3.5)
-    assert len([p for p in axes if "wind" in p]) == 1 and (0.0, 1.0, 2.0) in axes.values()
+    assert len([p for p in axes if "wind" in p]) == 1 and (0.0, 2.5, 5.0) in axes.values()
     assert axes[S.MISMATCH] == (0.8, 1.0, 1.2)
-    sd = S.SWEEPS["robustness"]
-    try:
-        points = S.plan(sd, S.base_mission(sd))
-    except S.SweepError as e:  # the base mission (or a field an axis needs) is not there yet
-        assert "robustness" in str(e)
-        return
-    assert len(points) == 5 * 4 * 3 * 3
-    assert len({p.name for p in points}) == len(points)
-    assert all((p.mission is None) == (p.error is not None) for p in points)
+    from longline.tools import robustness as R
+
+    full = R.points("full")
+    assert len(full) == 5 * 3 * 4 * 3 * 3 * 3 * 3 and len({p.index for p in full}) == len(full)
+    base = S.base_mission(S.SWEEPS["robustness"])
+    for p in (full[0], full[-1]):
+        for c in R.CONTROLLERS:
+            assert R.mission_of(base, p, c).companion.controller == c
 
 
 @pytest.mark.filterwarnings("ignore:Port .* is already in use")

@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from companion.controller import companion_init, companion_step
+from companion.controller import Setpoint, companion_init, companion_step
 from longline.base import vec as v
 from longline.base.filters import deriv3_init
 from longline.base.jit import njit
@@ -33,8 +33,8 @@ from longline.records.columns import (C_AREF, C_ATT, C_ATTD, C_EP, C_ER, C_F, C_
                                       C_ROT, C_T, C_TAU, C_TAUT, C_TEN, C_VL, C_VQ, C_VREF, C_W, C_WD,
                                       C_WIND, COLUMNS, COMPLETED, DIVERGED, NCOL, STATUS_NAMES, TIMEOUT)
 from longline.sim.plants import (NREAD, PaperPlant, RealPlant, attitude_view, companion_view,  # noqa: F401
-                                 end_location, log_state, measure, motor_gate, plant_step, sensors_init,
-                                 sensors_step)
+                                 end_location, load_obs_off, log_state, measure, motor_gate, plant_step,
+                                 sensors_init, sensors_step)
 from sitl_plant.offboard import offboard_tick
 from sitl_plant.payload import apply_mass_change
 
@@ -43,16 +43,20 @@ from sitl_plant.payload import apply_mass_change
 EV_TIME, EV_LOAD_ALONG, EV_WAYPOINT = 0, 1, 2
 
 RUNNING = -1  # no end check fired: fly on
+NO_LINK = np.empty(0, dtype=np.int64)  # sp_due of a perfect setpoint link
 
 
 @njit
 def fly(plant, s0, m_l0, m_hat0, ac, cc, dt_s, ratio, n_max, hold_steps, transit_end_m,
-        ev_kind, ev_value, ev_delta, ev_step, log):
+        ev_kind, ev_value, ev_delta, ev_step, log, sp_due):
     """Fly one mission on ``plant`` from state ``s0``; returns ``(n_rows, status)``.
 
     ``m_l0``: true load mass, ``m_hat0``: the companion's initial estimate; ``ac``, ``cc``: the
     autopilot's and the companion's constants; ``ratio``: physics steps per companion step;
-    ``ev_*``: mass events (``ev_step`` receives the step after which each applied)."""
+    ``ev_*``: mass events (``ev_step`` receives the step after which each applied);
+    ``sp_due``: the setpoint link (``plant.link``, drawn from ``longline.sim.faultmodel``): the
+    physics step at which the setpoint of control tick ``i`` reaches the autopilot, -1 if lost;
+    empty: every setpoint at once (the autopilot holds the newest delivered one)."""
     s = s0
     m_l = m_l0
     dt_c = dt_s * ratio
@@ -61,6 +65,11 @@ def fly(plant, s0, m_l0, m_hat0, ac, cc, dt_s, ratio, n_max, hold_steps, transit
     cst = companion_init(meas, m_hat0, cc)
     cst, sp, dg = companion_step(cst, meas, dt_c, cc)  # setpoint for the first period
     rate_ff = deriv3_init(sp.w_qd)
+    link = len(sp_due) > 0
+    sent = np.empty((len(sp_due) if link else 1, 8))  # setpoints sent, per control tick
+    _store_sp(sent, 0, sp)
+    n_sent, n_dlv = 1, 0  # ticks sent, ticks delivered (or lost)
+    ap = sp  # the setpoint the autopilot holds
     fired = np.zeros(len(ev_kind), dtype=np.bool_)
     end_loc = end_location(plant, cc)
     n_end = 0
@@ -71,13 +80,23 @@ def fly(plant, s0, m_l0, m_hat0, ac, cc, dt_s, ratio, n_max, hold_steps, transit
             aux = sensors_step(plant, aux, s, m_l, k)
         if k > 0 and k % ratio == 0:
             cst, sp, dg = companion_step(cst, companion_view(plant, aux, s, k), dt_c, cc)
+            if link and n_sent < len(sp_due):
+                _store_sp(sent, n_sent, sp)
+                n_sent += 1
+        if link:  # the newest setpoint delivered by now (lost ones skipped)
+            while n_dlv < n_sent and sp_due[n_dlv] <= k:
+                if sp_due[n_dlv] >= 0:
+                    ap = _load_sp(sent, n_dlv)
+                n_dlv += 1
+        else:
+            ap = sp
         # the autopilot's offboard tick (eqs 30-33) at the physics rate, on the held setpoint
         quat, w_q = attitude_view(plant, aux, s)
-        r_d = v.quat_to_mat(sp.quat_d)
-        rate_ff, att, f = offboard_tick(rate_ff, v.quat_to_mat(quat), w_q, r_d, sp.w_qd, sp.thrust_n, dt_s, ac)
+        r_d = v.quat_to_mat(ap.quat_d)
+        rate_ff, att, f = offboard_tick(rate_ff, v.quat_to_mat(quat), w_q, r_d, ap.w_qd, ap.thrust_n, dt_s, ac)
         f, tau = motor_gate(plant, dg.ref.loc, f, att.tau)
         row = log[k]
-        log_state(plant, row, k * dt_s, dg, sp, aux, s, r_d, att.e_r, f, tau, m_l)
+        log_state(plant, row, k * dt_s, dg, ap, aux, s, r_d, att.e_r, f, tau, m_l)
         along = v.dot(v.sub(s.p_l, cc.traj.start), cc.traj.t)
         if dg.ref.loc == end_loc:
             n_end += 1
@@ -91,6 +110,20 @@ def fly(plant, s0, m_l0, m_hat0, ac, cc, dt_s, ratio, n_max, hold_steps, transit
     if status == RUNNING:
         status = TIMEOUT
     return k, status
+
+
+@njit
+def _store_sp(buf, i, sp):
+    b = buf[i]
+    b[0], b[1], b[2], b[3] = sp.quat_d
+    b[4], b[5], b[6] = sp.w_qd
+    b[7] = sp.thrust_n
+
+
+@njit
+def _load_sp(buf, i):
+    b = buf[i]
+    return Setpoint((b[0], b[1], b[2], b[3]), (b[4], b[5], b[6]), b[7])
 
 
 # --------------------------------------------------------------------------- named end checks
@@ -140,14 +173,18 @@ def simulate(s0, m_l0, m_hat0, pc, ac, cc, dt_s, ratio, n_max, hold_steps, trans
              ev_kind, ev_value, ev_delta, ev_step, log):
     """``fly`` on the paper's plant (``pc``: ``PlantConst``); returns ``(n_rows, status)``."""
     return fly(PaperPlant(pc), s0, m_l0, m_hat0, ac, cc, dt_s, ratio, n_max, hold_steps, transit_end_m,
-               ev_kind, ev_value, ev_delta, ev_step, log)
+               ev_kind, ev_value, ev_delta, ev_step, log, NO_LINK)
 
 
 def simulate_real(s0, m_l0, m_hat0, rc, sc, sensor_seed, n_lat, ac, cc, dt_s, ratio, n_max, hold_steps,
-                  transit_end_m, ev_kind, ev_value, ev_delta, ev_step, log):
+                  transit_end_m, ev_kind, ev_value, ev_delta, ev_step, log, lo=None, sp_due=None):
     """``fly`` on the realistic plant (``sitl_plant.realistic``): the autopilot's attitude loop reads
     the noisy attitude and gyro of this instant, the companion the noisy readings ``n_lat``
     physics steps late; motors are cut in location 14 (OFF); a mission with ground operations
-    ends after ``hold_steps`` in 14, one without after ``hold_steps`` in 8."""
-    return fly(RealPlant(rc, sc, int(sensor_seed), int(n_lat)), s0, m_l0, m_hat0, ac, cc, dt_s, ratio, n_max,
-               hold_steps, transit_end_m, ev_kind, ev_value, ev_delta, ev_step, log)
+    ends after ``hold_steps`` in 14, one without after ``hold_steps`` in 8. ``lo``: degraded
+    load observations (``plants.LoadObsConst``; None: off); ``sp_due``: the setpoint link (see
+    ``fly``; None: none)."""
+    lo = load_obs_off(ratio, dt_s) if lo is None else lo
+    due = NO_LINK if sp_due is None else sp_due
+    return fly(RealPlant(rc, sc, int(sensor_seed), int(n_lat), lo), s0, m_l0, m_hat0, ac, cc, dt_s, ratio, n_max,
+               hold_steps, transit_end_m, ev_kind, ev_value, ev_delta, ev_step, log, due)

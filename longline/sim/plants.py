@@ -30,7 +30,10 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba.extending import overload
 
+from companion import cable_estimator as ce
+from companion.cable_estimator import EstConst
 from companion.controller import Measurement
+from companion.estimator_params import CableEstimatorParams, est_const
 from longline.base import vec as v
 from longline.base.jit import JIT_ENABLED, njit
 from longline.base.rng import rng_init
@@ -50,14 +53,39 @@ class PaperPlant(NamedTuple):
     pc: PlantConst
 
 
+class LoadObsConst(NamedTuple):
+    """Degraded load observations (``plant.sensors.load_rate_hz``; docs/sim.md): the load's noisy
+    reading is sampled every ``n_fix`` physics steps, arrives ``n_fix_lat`` steps later and goes
+    into the companion's cable-state EKF (``companion.cable_estimator``, IMU form) with its own
+    stamp; the EKF is predicted at each control tick with the (late) quad reading and its output
+    is the companion's measurement, as in the companion process (``companion.node.measure``).
+    The tension is the one of the latest fix (held). ``n_fix = 0``: off (the load's state in
+    every report, as before)."""
+
+    n_fix: int
+    n_fix_lat: int
+    ratio: int  # physics steps per control tick
+    dt_s: float
+    has_vel: bool
+    ec: EstConst
+
+
+#: degraded load observations off (the constants of the EKF are then unused)
+def load_obs_off(ratio: int = 1, dt_s: float = 1e-3) -> LoadObsConst:
+    return LoadObsConst(0, 0, int(ratio), float(dt_s), True,
+                        est_const(CableEstimatorParams(), 1.0, 1.0, 9.81, 250.0))
+
+
 class RealPlant(NamedTuple):
     """The realistic plant: state ``sitl_plant.realistic.RealState``; the companion sees the
-    noisy readings ``n_lat`` physics steps late, the attitude loop those of the instant."""
+    noisy readings ``n_lat`` physics steps late, the attitude loop those of the instant; with
+    ``lo.n_fix > 0`` the companion's load state comes from the EKF on degraded fixes."""
 
     rc: RealConst
     sc: SensorConst
     sensor_seed: int
     n_lat: int
+    lo: LoadObsConst
 
 
 def _part_function(paper_impl, real_impl, name: str):
@@ -165,32 +193,107 @@ def _companion_view(rd):
 
 
 @njit
+def _late_reading(plant, delay, k):
+    n_lat = plant.n_lat
+    return _unpack(delay, (k - n_lat) % (n_lat + 1)) if k >= n_lat else _unpack(delay, 0)
+
+
+@njit
+def _fix_slots(lo):
+    return lo.n_fix_lat // max(lo.n_fix, 1) + 2
+
+
+@njit
+def _obs_step(plant, est, fixes, last_fix, rd, delay, k):
+    """Degraded load observations at step ``k``: record a fix (every ``n_fix`` steps, the
+    reading of now), and at a control tick predict the EKF to the late quad reading's stamp, fuse
+    the fixes that have arrived (each at its own stamp) and return the companion's measurement."""
+    lo = plant.lo
+    nb = fixes.shape[0]
+    if k % lo.n_fix == 0:
+        b = fixes[(k // lo.n_fix) % nb]
+        b[0] = k
+        b[1], b[2], b[3] = rd.p_l
+        b[4], b[5], b[6] = rd.v_l
+        b[7] = rd.tension_n
+    old = _late_reading(plant, delay, k)
+    t_q = max(k - plant.n_lat, 0) * lo.dt_s
+    est = ce.est_predict(est, t_q, ce.QuadInput(old.p_q, old.v_q, old.quat, 0.0, old.acc_b, math.nan), lo.ec)
+    ten = math.nan
+    newest = last_fix
+    for i in range(nb):  # the arrived fixes not yet fused, oldest first (at most a few)
+        j = -1
+        for r in range(nb):
+            kk = int(fixes[r, 0])
+            if kk > newest and kk + lo.n_fix_lat <= k and (j < 0 or kk < int(fixes[j, 0])):
+                j = r
+        if j < 0:
+            break
+        b = fixes[j]
+        newest = int(b[0])
+        est = ce.est_update_load_fix(est, newest * lo.dt_s, ce.LoadFix((b[1], b[2], b[3]), (b[4], b[5], b[6]),
+                                                                       lo.has_vel), lo.ec)
+    if newest >= 0:
+        for r in range(nb):
+            if int(fixes[r, 0]) == newest:
+                ten = fixes[r, 7]
+    out = ce.est_output(est, t_q, lo.ec)
+    meas = Measurement(out.p_l, out.v_l, out.q, out.w_c, old.quat, old.p_q, old.v_q, ten)
+    return est, newest, meas
+
+
+@njit
 def _real_sensors_init(plant, s, m_l):
-    """``(rng, delay line, reading of now, exact reading of now)``; the line starts full of the
-    first reading."""
+    """``(rng, delay line, reading of now, exact reading of now, EKF state, fix buffer, last fix
+    fused, companion measurement)``; the line starts full of the first reading."""
     rng = rng_init(plant.sensor_seed)
     delay = np.empty((plant.n_lat + 1, NREAD))
     exact = real_reading(s, m_l, plant.rc)
     rng, rd = sense(rng, exact, plant.sc)
     for i in range(plant.n_lat + 1):
         _pack(delay, i, rd)
-    return rng, delay, rd, exact
+    lo = plant.lo
+    meas = _companion_view(rd)
+    fixes = np.full((_fix_slots(lo), 8), -1.0)
+    fixes[:, 0] = -(10**9)
+    est = ce.est_init(lo.ec, 0.0, ce.QuadInput(rd.p_q, rd.v_q, rd.quat, 0.0, rd.acc_b, math.nan), meas.q, meas.w_c)
+    last_fix = -1
+    if lo.n_fix > 0:
+        # the first fix: at once (the start's geometry, the cable slack on the ground)
+        fixes[0, 0] = 0.0
+        fixes[0, 1], fixes[0, 2], fixes[0, 3] = rd.p_l
+        fixes[0, 4], fixes[0, 5], fixes[0, 6] = rd.v_l
+        fixes[0, 7] = rd.tension_n
+        est = ce.est_update_load_fix(est, 0.0, ce.LoadFix(rd.p_l, rd.v_l, lo.has_vel), lo.ec)
+        last_fix = 0
+        out = ce.est_output(est, 0.0, lo.ec)
+        meas = Measurement(out.p_l, out.v_l, out.q, out.w_c, rd.quat, rd.p_q, rd.v_q, rd.tension_n)
+    return rng, delay, rd, exact, est, fixes, last_fix, meas
 
 
 @njit
 def _real_sensors_step(plant, aux, s, m_l, k):
-    rng, delay, _rd, _exact = aux
+    rng, delay, _rd, _exact, est, fixes, last_fix, meas = aux
     exact = real_reading(s, m_l, plant.rc)
     rng, rd = sense(rng, exact, plant.sc)
     _pack(delay, k % (plant.n_lat + 1), rd)
-    return rng, delay, rd, exact
+    if plant.lo.n_fix > 0 and (k % plant.lo.n_fix == 0 or k % plant.lo.ratio == 0):
+        if k % plant.lo.ratio == 0:
+            est, last_fix, meas = _obs_step(plant, est, fixes, last_fix, rd, delay, k)
+        else:  # only record the fix
+            b = fixes[(k // plant.lo.n_fix) % fixes.shape[0]]
+            b[0] = k
+            b[1], b[2], b[3] = rd.p_l
+            b[4], b[5], b[6] = rd.v_l
+            b[7] = rd.tension_n
+    return rng, delay, rd, exact, est, fixes, last_fix, meas
 
 
 @njit
 def _real_companion_view(plant, aux, s, k):
-    n_lat, delay = plant.n_lat, aux[1]
-    old = _unpack(delay, (k - n_lat) % (n_lat + 1)) if k >= n_lat else _unpack(delay, 0)
-    return _companion_view(old)
+    if plant.lo.n_fix > 0:
+        return aux[7]
+    return _companion_view(_late_reading(plant, aux[1], k))
 
 
 @njit

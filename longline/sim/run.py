@@ -18,7 +18,10 @@ import numpy as np
 from companion.controller import CompanionConst
 from longline.records.columns import NCOL, STATUS_NAMES
 from longline.records.summary import FlightRecord
+from companion.estimator_params import CableEstimatorParams, LoadFixParams, est_const
 from longline.sim import kernel as K
+from longline.sim.faultmodel import FaultModel, FaultSpec
+from longline.sim.plants import LoadObsConst, load_obs_off
 from mission.compile import control_setup, plan, start_attitude
 from mission.schema import Mission
 from sitl_plant.dynamics import PlantState
@@ -44,7 +47,8 @@ class Setup:
     ev_kind: np.ndarray
     ev_value: np.ndarray
     ev_delta: np.ndarray
-    real: Any = None  # realistic plant: (s0, RealConst, SensorConst, sensor seed, latency steps)
+    real: Any = None  # realistic plant: (s0, RealConst, SensorConst, sensor seed, latency steps,
+    # LoadObsConst (degraded load observations), sp_due (the setpoint link, link_schedule))
 
 
 def build(m: Mission) -> Setup:
@@ -72,13 +76,53 @@ def build(m: Mission) -> Setup:
         rc = realism_const(m.plant, m.vehicle, m.start.z_m)
         sc = sensor_const(m.plant.sensors)
         s_real = real_init_landed(tc.start, m.vehicle.load_mass_kg, rc, yaw, m.plant.wind.seed)
-        real = (s_real, rc, sc, m.plant.sensors.seed, int(round(m.plant.sensors.latency_s * rate)))
+        real = (s_real, rc, sc, m.plant.sensors.seed, int(round(m.plant.sensors.latency_s * rate)),
+                load_obs(m, cs.ratio, cs.dt_s), link_schedule(m, cs.ratio, cs.dt_s,
+                                                                       int(horizon * rate) + 1))
     return Setup(s0, m.vehicle.load_mass_kg, cs.m_hat0, plant_const(m.vehicle),
                  attitude_const(m.autopilot, m.vehicle), cc, cs.dt_s,
                  cs.ratio, int(horizon * rate) + 1,
                  int(round(m.sim.hold_after_touchdown_s * rate)), m.betas.transit_end_m,
                  np.array(kinds, dtype=np.int64), np.array(values, dtype=np.float64),
                  np.array(deltas, dtype=np.float64), real)
+
+
+def load_obs(m: Mission, ratio: int, dt_s: float) -> LoadObsConst:
+    """Degraded load observations of a realistic mission (``plant.sensors.load_rate_hz``): the
+    fix period and age in physics steps and the companion's EKF (IMU form; its fix noise the
+    sensor model's, floored) — off when ``load_rate_hz`` is None."""
+    sp = m.plant.sensors
+    if sp.load_rate_hz is None:
+        return load_obs_off(ratio, dt_s)
+    n_fix = max(1, int(round(1.0 / (sp.load_rate_hz * dt_s))))
+    age = max(sp.load_latency_s - sp.latency_s, 0.0)
+    p = CableEstimatorParams(input_source="imu", max_latency_s=min(0.25, age + 0.05),
+                             load_fix=LoadFixParams(rate_hz=sp.load_rate_hz,
+                                                    position_noise_std_m=max(sp.load_position_noise_std_m, 2e-3),
+                                                    velocity=sp.load_fix_velocity,
+                                                    velocity_noise_std_m_s=max(sp.load_velocity_noise_std_m_s, 5e-3),
+                                                    latency_s=min(age, 0.25)))
+    cm = m.companion.model
+    ec = est_const(p, cm.cable_length_m, cm.quad_mass_kg, cm.gravity_m_s2, 1.0 / (ratio * dt_s))
+    return LoadObsConst(n_fix, int(round(sp.load_latency_s / dt_s)), int(ratio), float(dt_s),
+                        bool(sp.load_fix_velocity), ec)
+
+
+def link_schedule(m: Mission, ratio: int, dt_s: float, n_max: int) -> np.ndarray:
+    """The physics step at which each control tick's setpoint reaches the autopilot (-1: lost),
+    drawn from ``longline.sim.faultmodel.FaultModel`` (``plant.link``); empty: a perfect link."""
+    lk = m.plant.link
+    if not lk.on:
+        return K.NO_LINK
+    fm = FaultModel(FaultSpec(latency_ms=lk.latency_ms, jitter_ms=lk.jitter_ms,
+                              loss_probability=lk.loss_probability), lk.seed, "uplink")
+    n = n_max // ratio + 2
+    due = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        t = i * ratio * dt_s
+        fate = fm.decide(t)
+        due[i] = -1 if fate.lost else int(math.ceil(fate.deliver_at_s[0] / dt_s - 1e-9))
+    return due
 
 
 def run(m: Mission, setup: Setup | None = None) -> FlightRecord:
@@ -92,9 +136,9 @@ def run(m: Mission, setup: Setup | None = None) -> FlightRecord:
                                su.n_max, su.hold_steps, su.transit_end_m, su.ev_kind, su.ev_value,
                                su.ev_delta, ev_step, log)
     else:
-        s0, rc, sc, seed, n_lat = su.real
+        s0, rc, sc, seed, n_lat, lo, sp_due = su.real
         n, status = K.simulate_real(s0, su.m_l0, su.m_hat0, rc, sc, seed, n_lat, su.ac, su.cc, su.dt_s,
                                     su.ratio, su.n_max, su.hold_steps, su.transit_end_m, su.ev_kind,
-                                    su.ev_value, su.ev_delta, ev_step, log)
+                                    su.ev_value, su.ev_delta, ev_step, log, lo, sp_due)
     wall = time.perf_counter() - t0
     return FlightRecord(m, log[:n], STATUS_NAMES[int(status)], tuple(int(x) for x in ev_step), wall)

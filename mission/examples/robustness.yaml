@@ -1,8 +1,10 @@
-# Base mission of `longline sweep robustness` (issue 6): the realistic plant, flown over
-# masses 0.02-0.3 kg x cruise 0.25-3.5 m/s x wind 0-2 m/s x model mismatch ±20 % on the quad's
-# mass and inertia (longline/tools/sweep.py holds the axes). A 45 m track with 0.35 m/s^2 forward
-# acceleration and deceleration, so that every cruise speed is reached and held; no mass drop
-# (the lightest load is 0.02 kg). Everything else as paper-mass-realistic.yaml.
+# Base mission of `longline sweep robustness` (issues 6, 12): the realistic plant, flown by both
+# controllers over load 0.02-0.3 kg x initial mass guess ±50 % x cruise 0.25-3.5 m/s x wind 0-5 m/s
+# with gusts x quad mass/inertia mismatch ±20 % x setpoint-link latency 0-100 ms and loss 0-10 %
+# (longline/tools/robustness.py holds the grid and sets the track length per cruise speed). Sensor
+# noise on; in the sweep the load is observed as in the field (robustness.FIELD_OBSERVATIONS: 10 Hz,
+# 1 cm noisy, 50 ms late, through the companion's cable-state EKF); flown alone (`longline sim`)
+# it has the precise tracker. 0.35 m/s^2 forward acceleration and deceleration; no mass drop.
 schema: longline.mission/1
 name: robustness
 phases: full
@@ -31,9 +33,10 @@ plant:
     velocity_noise_std_m_s: 0.005
     attitude_noise_std_rad: 0.002
     gyro_noise_std_rad_s: 0.005
-    load_position_noise_std_m: 0.0005
+    load_position_noise_std_m: 0.0005  # the sweep flies field observations instead (robustness.py)
     load_velocity_noise_std_m_s: 0.001
     latency_s: 0.005
     seed: 3
+  link: {latency_ms: 0.0, loss_probability: 0.0, seed: 0}   # the sweep sets these
 sim:
   max_duration_s: 400.0

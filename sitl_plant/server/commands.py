@@ -125,6 +125,17 @@ class Commands:
                 self.log(f"[plant t={self.st.t_us / 1e6:.3f}s] gripper: retransmission acknowledged, not repeated")
                 return
             amount = raw[2] if math.isfinite(raw[2]) and raw[2] > 0.0 else None
+            want = amount if amount is not None else self.c.mp.gripper_release_kg
+            if self.st.real is None and (want <= 0.0 or want >= self.st.m_l):  # issue 12 item 3
+                why = (f"release denied: a full release ({self.st.m_l:.3f} kg) needs a load to fall; "
+                       "the paper plant's taut-cable model (realism.model: paper) cannot fly without "
+                       "one: use realism.model: realistic, or release less than the whole load")
+                self._last_release = (key, time.monotonic(), denied)
+                self._ack(lk, addr, msg, denied)
+                self.stats.events.append(f"{self.st.t_us / 1e6:.3f} {why}")
+                self.log(f"[plant t={self.st.t_us / 1e6:.3f}s] {why}")
+                self.statustext(M.MAV_SEVERITY_WARNING, "full release refused: needs model realistic")
+                return
             self.st, ok, why = ap.release(self.st, self.c, amount)
             self._last_release = (key, time.monotonic(), ok_ if ok else denied)
             self._ack(lk, addr, msg, ok_ if ok else denied)
