@@ -26,45 +26,45 @@ sends MAV_CMD_DO_GRIPPER (release, param3 = the amount in kg); a positive change
 
 from __future__ import annotations
 
-import math
 import queue
 import signal
 import time
 from pathlib import Path
 from typing import Any, Callable
 
-from companion import ground_ops
 from companion.controller import Measurement, companion_init, companion_step
-from companion.node import request as rq
 from companion.node.ardupilot_flight import ArduPilotFlight
+from companion.node.flight_busy import BusyMixin
+from companion.node.flight_commands import CommandsMixin
+from companion.node.flight_outcome import FlightEndMixin
 from companion.node.flights import ManyFlights
 from companion.node.lifecycle import BootWatch, OverrunMonitor
 from companion.node.mavlink_link import M, MavlinkLink
 from companion.node.measure import LoadMeasurement
 from companion.node.mission_download import DEFERRED, AutopilotMission
-from companion.node.profiles import PROFILES, Profile, land_custom_mode, mode_name
-from companion.node.record import FlightRecorder, companion_row
-from companion.node.request import (BUSY, MIN_FLYABLE_LOAD_KG, START_TOLERANCE_M, Request,  # noqa: F401
-                                    RequestError, mission_for_mavlink)  # (re-exported: companion.node.main)
+from companion.node.profiles import PROFILES, Profile, mode_name
+from companion.node.record import FlightRecorder
+from companion.node.request import (  # noqa: F401
+    BUSY,
+    MIN_FLYABLE_LOAD_KG,
+    START_TOLERANCE_M,
+    Request,
+    RequestError,  # (re-exported: companion.node.main)
+    mission_for_mavlink,
+)
+from companion.node.timing import (  # noqa: F401
+    ABORT_HOLD_S,
+    ACK_HOLD_S,
+    HEARTBEAT_LOSS_S,
+    LANDING_TIMEOUT_S,
+    STATE_FIELDS,
+)
 from companion.node.vehicle import LinkSetup, vehicle_text
-from companion.safety import is_within_envelope
-from longline.base import vec as v
-from longline.records.columns import C_EP, C_PSIQ, INDEX
-from mission.compile import ControlSetup, control_setup
+from mission.compile import ControlSetup
 from mission.schema import Mission
 
-HEARTBEAT_LOSS_S = 3.0
-LANDING_TIMEOUT_S = 60.0  # vehicle time from the land command to the disarm
-#: log columns published in every telemetry/state sample (None until flying)
-STATE_FIELDS = ("t_s", "load_x_m", "load_y_m", "load_z_m", "load_vx_m_s", "load_vy_m_s", "load_vz_m_s",
-                "quad_x_m", "quad_y_m", "quad_z_m", "ref_x_m", "ref_y_m", "ref_z_m", "q_x", "q_y", "q_z",
-                "qd_x", "qd_y", "qd_z", "mass_est_kg", "mass_true_kg", "thrust_n", "psi_q", "psi_r",
-                "load_pos_err_m", "tension_n", "cable_taut")
-ACK_HOLD_S = 0.2
-ABORT_HOLD_S = 2.0
 
-
-class Companion(ManyFlights):
+class Companion(ManyFlights, CommandsMixin, BusyMixin, FlightEndMixin):
     def __init__(self, link: MavlinkLink, vehicle: str, profile: str = "longline",
                  rate_hz: float | None = None, out_dir: Path | None = None,
                  bus: Any = None, exit_when_done: bool = False,
@@ -159,61 +159,6 @@ class Companion(ManyFlights):
             except Exception as e:  # noqa: BLE001 - a request must never stop the flight
                 r.done.put((False, f"internal error: {type(e).__name__}: {e}"))
 
-    def _apply(self, r: Request) -> str:
-        """Serve one request: the checks of ``companion.node.request`` refuse (nothing changed),
-        then the loop acts."""
-        view = self.link.view
-        if r.kind == "mission":
-            m = r.payload
-            rq.check_mission(self.phase, m)
-            self.setup = control_setup(m)
-            self.mission = self.uploaded = m
-            note = " (kept: start is refused until the busy vehicle is disarmed)" if self.phase == BUSY else ""
-            self.event("mission", f"mission {m.name!r} accepted{note}")
-            return f"mission {m.name!r} accepted{note}"
-        cmd, args = r.payload
-        if cmd == "status":
-            return self.status_text()
-        if cmd == "start" and self.apm.wanted(args):
-            if self.phase != "idle" or view.armed:
-                raise RequestError(f"start refused: the vehicle is {self.phase}"
-                                   + (" and armed" if view.armed else ""))
-            return self.apm.start_download(r, "start command")
-        if cmd == "start":
-            self._place_for_start()
-            rq.check_start(self.phase, view, self.vehicle_text(), self.mission, self.max_thrust_n,
-                           self.profile.thrust_param, self.params_verified(),
-                           tuple(n for n, _, _ in self.profile.required_params))
-            if self.ap is not None:
-                self.ap.check_start()
-            self._begin_start()
-            return "start accepted"
-        if cmd == "release-load":
-            amount = rq.check_release(self.phase, args, self.cst.m_hat if self.cst is not None else None,
-                                      self.mission, self.fired)  # 0.0: a full release
-            self._release(amount, "command")
-            self.record.mark_release(None)
-            return "release-load accepted"
-        if cmd == "abort" and self.phase == BUSY:
-            return self._busy_abort()
-        if cmd == "land" and self.phase == BUSY:
-            rq.check_busy_land(view.landed_state == M.MAV_LANDED_STATE_ON_GROUND)
-            self._busy_landing = True
-            self._land("land command for the vehicle found busy")
-            return "land accepted"
-        if cmd == "abort":
-            rq.check_abort(self.phase)
-            self._abort("abort command")
-            return "abort accepted: hold, then land"
-        if cmd == "land":
-            rq.check_land(self.phase)
-            if self.status == "flying":  # before the mission's end: summary.json says so
-                self.status = "landed-early"
-                self.reason = f"land command in location {self.location}"
-            self._land("land command")
-            return "land accepted"
-        raise rq.unknown_command(cmd)
-
     def status_text(self) -> str:
         return (f"phase={self.phase} mission={self.mission.name if self.mission else None} "
                 f"location={self.location} armed={self.link.view.armed} "
@@ -235,105 +180,6 @@ class Companion(ManyFlights):
 
     def _t_s(self) -> float:
         return 0.0 if self.t0_us is None else (self._stamp_us() - self.t0_us) / 1e6
-
-    # ---------------------------------------------------------------- phases
-    def _begin_start(self) -> None:
-        self.link.pending.clear()  # acknowledgements of an earlier flight say nothing about this one
-        self.phase = "starting"
-        self._offboard_ack = False
-        self.cst = None
-        self.t0_us = None
-        # nothing of an earlier flight (or of an earlier boot of the autopilot) is carried over
-        self.t_ctrl_us = -1
-        self._meas = LoadMeasurement()
-        self._overrun = None
-        self.reason = ""
-        self.location = 0
-        self.record.clear(self.mission)
-        self._choose_heading()
-        self.fired = [False] * len(self.mission.events)
-        self.in8_since_us = None
-        self.landing_cmd_sent = False
-        self.abort_land_at = None
-        self.status = "flying"
-        self.apm.begin_flight(self.mission)
-        self.event("phase", "starting: streaming setpoints, arming")
-
-    def _land(self, why: str) -> None:
-        if self.profile.land_mode is None:
-            self.link.command(M.MAV_CMD_NAV_LAND)
-        else:
-            self.link.command(M.MAV_CMD_DO_SET_MODE, 1, *self.profile.land_mode)
-        self.landing_cmd_sent = True
-        self.phase = "landing"
-        self._landing_since_us = self._stamp_us()
-        self.event("phase", f"landing ({why})")
-
-    def _abort(self, why: str) -> None:
-        self.link.command(M.MAV_CMD_DO_SET_MODE, 1, *self.profile.hold_mode)
-        self.phase = "landing"
-        self._landing_since_us = self._stamp_us()
-        self.status = "diverged" if self.status == "diverged" else "aborted"
-        self.reason = self.reason or why
-        self.abort_land_at = time.monotonic() + ABORT_HOLD_S
-        self.event("phase", f"{why}: hold, then land")
-
-    def _release(self, amount_kg: float, why: str) -> None:
-        if self.ap is not None and amount_kg and self.ap.release(amount_kg):
-            self.event("release", f"release {amount_kg:.3f} kg: SIM_SLUP_WEIGHT lowered by PARAM_SET ({why})")
-            return
-        self.link.command(M.MAV_CMD_DO_GRIPPER, 1, M.GRIPPER_ACTION_RELEASE, amount_kg)
-        self.event("release", f"release-load {amount_kg:.3f} kg ({why})" if amount_kg else
-                   f"release-load: gripper open, the whole load ({why})")
-
-    def _busy_key(self) -> tuple:
-        view = self.link.view
-        return view.armed, view.custom_mode, view.system_status, view.landed_state
-
-    def _enter_busy(self, why: str) -> None:
-        """The vehicle is armed in a flight this process is not flying. It has no state of that
-        flight (estimate, mission clock, location), so it takes no control, offboard or other,
-        not even of a vehicle in failsafe hold: it reports, and obeys only land and abort."""
-        self.phase = BUSY
-        self._last_sp = None  # nothing of an earlier flight is ever sent again
-        self.landing_cmd_sent = False
-        self.abort_land_at = None
-        self._landing_since_us = None
-        self._busy_landing = False
-        self._busy_seen = self._busy_key()
-        dropped = ""
-        if self.autostart:
-            self.autostart = False
-            dropped = "; --start dropped: a mission starts only on a start command"
-        self.event("phase", f"vehicle-busy ({why}): the vehicle is {self.vehicle_text()}; not resuming or "
-                            f"sending any mission, not taking control; land and abort accepted{dropped}")
-
-    def _busy_tick(self) -> None:
-        if not self.link.view.armed:
-            # --exit-when-done: a flight of this process that ended busy (a lost link) is over too
-            self.phase = "done" if self.exit_when_done and self.record.result is not None else "idle"
-            self.event("phase", f"{self.phase}: the vehicle found busy is disarmed ({self.vehicle_text()})")
-            return
-        key = self._busy_key()
-        if key != self._busy_seen:
-            self._busy_seen = key
-            self.event("vehicle", f"vehicle-busy: the vehicle is {self.vehicle_text()}")
-
-    def _busy_abort(self) -> str:
-        """abort for a vehicle found busy: disarm on the ground; nothing while it lands; else
-        hold, then land."""
-        view = self.link.view
-        if view.landed_state == M.MAV_LANDED_STATE_ON_GROUND:
-            self.link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0)
-            self.event("phase", "abort: the vehicle found busy is on the ground: disarming")
-            return "abort accepted: disarming (the vehicle is on the ground)"
-        if view.custom_mode == land_custom_mode(self.profile):
-            return "abort accepted: the vehicle is already landing; nothing changed"
-        status = self.status  # the status of this process's last flight, not of this one
-        self._busy_landing = True
-        self._abort("abort command for the vehicle found busy")
-        self.status = status
-        return "abort accepted: hold, then land"
 
     def request_stop(self, *_: Any) -> None:
         self._stop = True
@@ -594,135 +440,16 @@ class Companion(ManyFlights):
             self.t_ctrl_us = t_us
             self._send(t_us, self._last_sp)
 
-    def _safety(self, dg: Any) -> None:
-        """Abort (hold, then land) when the flight leaves the envelope `summarize` calls stable."""
-        row = self.rows[-1]
-        lim = self.mission.sim.stable_max_load_err_m
-        if self.phase == "flying" and not is_within_envelope(row[C_PSIQ], row[C_EP], lim):
-            self.status = "diverged"
-            self.reason = (f"safety: load position error {row[C_EP]:.2f} m / psi_q {row[C_PSIQ]:.2f} out of "
-                           "bounds")
-            self.event("error", f"load position error {row[C_EP]:.2f} m / psi_q {row[C_PSIQ]:.2f} out of "
-                                "bounds: aborting")
-            self._abort("safety")
-
     def _send(self, t_us: int, sp: Any) -> None:
         self._last_sp = sp
         self._sp_wall = time.monotonic()
         thrust01 = min(1.0, max(0.0, sp.thrust_n / self.max_thrust_n))
         self.link.send_setpoint(t_us // 1000, sp.quat_d, sp.w_qd, thrust01, ignore_rates=self.ap is not None)
 
-    def _mission_logic(self, t_us: int, meas: Measurement, dg: Any) -> None:
-        m, su = self.mission, self.setup
-        tc = su.cc.traj
-        along = v.dot(v.sub(meas.p_l, tc.start), tc.t)
-        t_s = (t_us - self.t0_us) / 1e6
-        for i, ev in enumerate(m.events):
-            if not self.fired[i]:
-                x = t_s if ev.at_time_s is not None else along
-                if x >= (ev.at_time_s if ev.at_time_s is not None else ev.at_load_along_m):
-                    self.fired[i] = True
-                    self.record.mark_release(i)
-                    left = m.vehicle.load_mass_kg + sum(e.mass_change_kg for j, e in enumerate(m.events)
-                                                        if self.fired[j])
-                    # the whole load (mission.schema's rule allowed it): open the gripper (param3 0)
-                    self._release(0.0 if left <= 1e-9 else -ev.mass_change_kg, f"mission event {i}")
-        loc = dg.ref.loc
-        if loc != self.location:
-            self.event("location", f"location {self.location} -> {loc}")
-            self.location = loc
-        if self.ap is not None:
-            self.ap.on_location(loc)
-        self.apm.flight_step(self.cst.auto.leg, loc, meas.p_l)
-        if self.ap is not None and su.cc.ground.enabled and loc == ground_ops.QL:
-            # the quad is ~0.3 m over the ground, beside the payload it set down: ArduPilot lands it
-            self.status = "completed"
-            self._land("quad beside the payload it set down (location 13): ArduPilot LAND")
-        elif su.cc.ground.enabled and loc == ground_ops.OFF:
-            # the ground operations landed the quad beside its load: motors off by a disarm
-            self.status = "completed"
-            self.link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0)
-            self.landing_cmd_sent = True
-            self.phase = "landing"
-            self._landing_since_us = self._stamp_us()
-            self.event("phase", "quad landed beside the load (location 14): disarming")
-        elif m.phases == "full" and loc == 8 and not su.cc.ground.enabled:
-            if self.in8_since_us is None:
-                self.in8_since_us = t_us
-            if (t_us - self.in8_since_us) / 1e6 > m.sim.hold_after_touchdown_s:
-                self.status = "completed"
-                self._land("mission complete")
-        elif m.phases == "transit" and along >= m.betas.transit_end_m:
-            self.status = "completed"
-            self._land("transit complete")
-        if t_s >= m.sim.max_duration_s and self.phase == "flying":
-            self.status = "timeout"
-            self.reason = "max_duration_s reached"
-            self._land("max_duration_s reached")
 
-    # ---------------------------------------------------------------- the record
-    def _log_row(self, t_us: int, meas: Measurement, sp: Any, dg: Any) -> None:
-        view = self.link.view
-        m_true = view.load_mass_true_kg if self.ap is None else self.ap.true_mass_kg()
-        tension = view.tension_n if self.ap is None else meas.tension_n
-        self.record.add(companion_row((t_us - self.t0_us) / 1e6, meas, sp, dg, view.p_q, view.v_q, view.w_body,
-                                      m_true, tension))
 
-    def _record_extra(self) -> dict[str, Any]:
-        extra = {"harness": "mavlink", "deadline_misses": self.deadline_misses,
-                 "control_periods": self.ctrl_periods, "reason": self.reason or None}
-        if self._overrun is not None:  # this flight's own counts (lifecycle.OverrunMonitor)
-            extra.update(self._overrun.figures())
-        if getattr(self, "_cpu0", None) is not None:
-            extra["cpu_time_s"] = round(time.process_time() - self._cpu0, 3)
-        if self.ap is not None:
-            extra.update(self.ap.summary_extra())
-        return extra
 
-    def _end_status(self) -> str:
-        status = self.status if self.status != "flying" else "completed"
-        if status == "completed" and self._overrun is not None and self._overrun.overran():
-            self.reason = self.reason or (f"{100 * self._overrun.late_fraction:.1f} % of the control periods "
-                                          "skipped: the loop fell behind (limit 5 %)")
-            return "overran"
-        return status
 
-    def _complete(self) -> None:
-        if self._busy_landing:  # a vehicle found busy has landed: no flight of this process to sum up
-            self._busy_landing = False
-            self.phase = "idle"
-            self.event("phase", f"idle: the vehicle found busy has landed ({self.vehicle_text()})")
-            return
-        self.record.finish(self._end_status(), time.perf_counter() - self._wall0, self._record_extra())
-        self.phase = "done" if self.exit_when_done else "idle"
-        if self.result is None:  # it ended before its t = 0: nothing flown, no record
-            self.event("phase", f"flight finished before its t = 0 ({self._end_status()}): no record")
-        else:
-            where = f" ({self.record.out_dir})" if self.record.out_dir is not None else ""
-            self.event("phase", f"flight finished: {self.result.get('status')}{where}")
 
-    def _finish_outputs(self) -> None:
-        """On exit: the flight in progress (or the last one, if it was not written yet)."""
-        self.record.close(self.phase in ("starting", "flying", "landing", "link-lost"), self._end_status(),
-                          time.perf_counter() - self._wall0, self._record_extra())
 
-    def _publish_state(self, t: int) -> None:
-        if self.bus is None:
-            return
-        if t - self._last_state_pub_us < self.bus.state_period_us:
-            return
-        self._last_state_pub_us = t
-        row = self.rows[-1] if self.rows and self.phase == "flying" else None
-        view = self.link.view
-        state = {"phase": self.phase, "armed": view.armed, "custom_mode": view.custom_mode,
-                 "mode": mode_name(self.profile, view.custom_mode), "location": self.location,
-                 "mission": self.mission.name if self.mission else None}
-        for key in STATE_FIELDS:
-            x = row[INDEX[key]] if row is not None else math.nan
-            state[key] = x if math.isfinite(x) else None
-        if state.get("cable_taut") is None and state.get("tension_n") is not None:
-            state["cable_taut"] = 1.0 if state["tension_n"] > 0.0 else 0.0  # the companion's row has no taut flag
-        sp_wall = getattr(self, "_sp_wall", None)  # wall time since the last setpoint went to the autopilot
-        state["setpoint_age_ms"] = None if sp_wall is None else round(1000.0 * (time.monotonic() - sp_wall), 1)
-        self.bus.publish_state(state, t)
 
