@@ -1,6 +1,6 @@
 """Replay of a flown trajectory through the cable estimator with synthetic degraded load fixes
 (pure: arrays in, errors out; the noise comes from a seeded generator). The simulator run that
-produces the arrays is the caller's (``tests/estimator_replay.py``).
+produces the arrays is the caller's (``longline/tools/estimator_replay.py``).
 
 The quad's high-rate input at each control stamp is what an autopilot would give: position,
 velocity and attitude at that instant, and the IMU's mean specific force over the control

@@ -468,7 +468,7 @@ _BRACKET = re.compile(r"[\[\]{}]")
 def parse_text(text: str, source: str, fmt: Literal["json", "yaml"], what: str | None = None) -> dict:
     """Parse mission text (JSON, or YAML with the loader above) that must hold a mapping;
     ``MissionError`` names the problem (``what``: the format's name in it) and nothing else
-    escapes (tests/test_fuzz.py)."""
+    escapes (tests/tools/test_fuzz.py)."""
     what = what or ("JSON" if fmt == "json" else "YAML")
     if not text.strip():
         raise MissionError(f"{source}: empty (a mission is a mapping of fields)")

@@ -145,6 +145,9 @@ class ZenohBus:
         self._events: queue.Queue = queue.Queue(maxsize=10000)
         self._event_writer: threading.Thread | None = None
         self.events_dropped = 0
+        self._states: queue.Queue = queue.Queue(maxsize=64)  # (state, t_us) for the state writer thread
+        self._state_writer: threading.Thread | None = None
+        self.states_dropped = 0
 
     def attach(self, companion: Any) -> None:
         self.companion = companion
@@ -252,8 +255,25 @@ class ZenohBus:
             self._opening = False
 
     def publish_state(self, state: dict, t_us: int) -> None:
-        if self._ready():
-            self.pub_state.put(json.dumps({"schema": SCHEMA_STATE, "vehicle": self.vehicle, "t_us": t_us, **state}))
+        """Hand ``state`` to the state writer thread: the JSON and the put happen there, never on
+        the control loop (docs/performance.md); a full queue drops the sample (counted)."""
+        if not self._ready():
+            return
+        if self._state_writer is None:
+            self._state_writer = threading.Thread(target=self._write_states, name="zenoh-state", daemon=True)
+            self._state_writer.start()
+        try:
+            self._states.put_nowait((state, t_us))
+        except queue.Full:
+            self.states_dropped += 1
+
+    def _write_states(self) -> None:
+        while (item := self._states.get()) is not None:
+            state, t_us = item
+            try:
+                self.pub_state.put(json.dumps({"schema": SCHEMA_STATE, "vehicle": self.vehicle, "t_us": t_us, **state}))
+            except Exception:  # noqa: BLE001 - the session is closing
+                return
 
     def publish_event(self, event: dict) -> None:
         if not self._ready():
@@ -282,6 +302,12 @@ class ZenohBus:
             except queue.Full:
                 pass
             self._event_writer.join(2.0)
+        if self._state_writer is not None:
+            try:
+                self._states.put(None, timeout=1.0)
+            except queue.Full:
+                pass
+            self._state_writer.join(2.0)
         if self.session is not None:
             for e in self._entities:
                 try:

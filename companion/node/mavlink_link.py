@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import os
+import select
 import sys
 import time
 from collections import deque
@@ -34,10 +35,20 @@ from pymavlink import mavutil  # noqa: E402
 
 from companion.ardupilot import terrain_data_replies  # noqa: E402
 from longline.base import frames  # noqa: E402
+from longline.base import mavwire as mw  # noqa: E402
 from longline.base import signing as sg  # noqa: E402
 from longline.base.geodetic import GeoOrigin, geodetic_to_ned_m  # noqa: E402
 
 M = mavutil.mavlink
+#: state messages unpacked by struct directly on the fast path (longline.base.mavwire)
+_FAST_RX = {c.id: mw.WireCodec(c) for c in (M.MAVLink_attitude_quaternion_message, M.MAVLink_local_position_ned_message,
+                                            M.MAVLink_odometry_message)}
+_FAST_EXTRA = {i: c.crc_extra for i, c in _FAST_RX.items()}
+_FAST_SIZE = {i: c.size for i, c in _FAST_RX.items()}
+#: frames of the autopilot the companion does not read (ATTITUDE once ATTITUDE_QUATERNION comes)
+_SKIP = frozenset((M.MAVLINK_MSG_ID_HIGHRES_IMU, M.MAVLINK_MSG_ID_BATTERY_STATUS, M.MAVLINK_MSG_ID_SYSTEM_TIME))
+_SKIP_ATTITUDE = _SKIP | {M.MAVLINK_MSG_ID_ATTITUDE}
+_SETPOINT = mw.WireCodec(M.MAVLink_set_attitude_target_message)
 COMPANION_SYSID = 1
 COMPANION_COMPID = M.MAV_COMP_ID_ONBOARD_COMPUTER
 LOAD_TRACKER_COMPID = M.MAV_COMP_ID_PERIPHERAL
@@ -213,16 +224,53 @@ class MavlinkLink:
         self.quad_history: deque = deque(maxlen=64)  # (t_us, p_q, v_q) for matching load reports
         self.stream_step_us: dict[int, int] = {}  # message id -> smallest stamp step seen (its rate)
         self._stream_t_us: dict[int, int] = {}
+        #: the fast receive and send paths (unsigned UDP; docs/performance.md)
+        self._fast = signing_key is None and isinstance(self.conn, mavutil.mavudp)
 
     # ------------------------------------------------------------------ receive
     def poll(self, timeout: float) -> list[Any]:
         """Receive what is there (waiting up to ``timeout`` s for the first frame)."""
+        if self._fast:
+            return self._poll_fast(timeout)
         out = []
         msg = self.conn.recv_match(blocking=True, timeout=max(0.0, timeout))
         while msg is not None:
             out.append(msg)
             self._digest(msg)
             msg = self.conn.recv_match(blocking=False)
+        self._retry_commands()
+        return out
+
+    def _poll_fast(self, timeout: float) -> list[Any]:
+        """``poll`` on an unsigned UDP link (docs/performance.md): a blocking ``select`` for the first
+        datagram, then every datagram there; the state messages (``_FAST_RX``) are unpacked by
+        ``longline.base.mavwire``, the frames the companion never reads (``_SKIP``) are dropped
+        unparsed, everything else goes through pymavlink's parser as before."""
+        conn, out = self.conn, []
+        if timeout > 0:
+            try:
+                select.select([conn.port], [], [], timeout)
+            except InterruptedError:
+                pass
+        mav = conn.mav
+        skip = _SKIP_ATTITUDE if self.view.att_src == "quaternion" else _SKIP
+        for _ in range(1000):
+            data = conn.recv()
+            if not data:
+                break
+            for msgid, sysid, compid, payload, frame in mw.split(data, _FAST_EXTRA, _FAST_SIZE):
+                if msgid >= 0:
+                    msg = _FAST_RX[msgid].decode(payload, sysid, compid)
+                elif mw.frame_id(frame, self.target_system, M.MAV_COMP_ID_AUTOPILOT1) in skip:
+                    continue  # not read by the companion (the full parser would check its CRC)
+                else:
+                    for msg in mav.parse_buffer(frame) or ():
+                        conn.post_message(msg)
+                        out.append(msg)
+                        self._digest(msg)
+                    continue
+                out.append(msg)
+                self._digest(msg)
         self._retry_commands()
         return out
 
@@ -408,6 +456,15 @@ class MavlinkLink:
         q = frames.quat_ned_frd_from_world_flu(quat_world_flu)
         w = (0.0, 0.0, 0.0) if ignore_rates else frames.frd_from_flu(w_body_flu)
         # time_boot_ms is a uint32 that wraps (after 49.7 days; sooner if the stamps are Unix time)
+        if self._fast:  # the bytes pymavlink would send, packed by longline.base.mavwire
+            mav = self.conn.mav
+            buf = _SETPOINT.frame(mav.srcSystem, mav.srcComponent, mav.seq, int(t_ms) % 2**32, *q, w[0], w[1], w[2],
+                                  thrust01, self.target_system, M.MAV_COMP_ID_AUTOPILOT1, 7 if ignore_rates else 0)
+            self.conn.write(buf)
+            mav.seq = (mav.seq + 1) % 256
+            mav.total_packets_sent += 1
+            mav.total_bytes_sent += len(buf)
+            return
         self.conn.mav.set_attitude_target_send(int(t_ms) % 2**32, self.target_system, M.MAV_COMP_ID_AUTOPILOT1,
                                                7 if ignore_rates else 0, list(q), w[0], w[1], w[2], thrust01)
 

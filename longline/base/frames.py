@@ -1,6 +1,6 @@
 """The one module that converts between the core's frames and the MAVLink wire's.
 
-Core (the paper's): world x forward, y left, z up (call it FLU-world); body x forward, y left,
+Core (the paper's): world NWU — x north (forward), y west (left), z up; body x forward, y left,
 z along the thrust (FLU body). Wire (MAVLink): world NED, body FRD. With ``D = diag(1, -1, -1)``
 (a rotation by π about x, so ``D = Dᵀ = D⁻¹``)::
 

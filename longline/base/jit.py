@@ -4,7 +4,7 @@ The equations of the core are written once, as plain functions over tuples of fl
 subset of Python that numba compiles. ``njit`` compiles them (whole simulation steps are
 fused into one machine-code loop, see ``longline.sim.kernel``); with ``NUMBA_DISABLE_JIT=1`` in the
 environment numba returns the functions untouched and the very same source runs in the
-interpreter. ``tests/test_kernel.py`` runs both and compares them.
+interpreter. ``tests/processes/test_kernel.py`` runs both and compares them.
 
 Compiled code is cached on disk. numba invalidates a cached function only when *its own* file
 changes, not when a function it calls (in another file) does, so a stale kernel could survive an

@@ -3,7 +3,9 @@
 Prints µs per plant step (RK4), µs per companion step and per attitude-loop step, compiled
 and interpreted (the same source with numba disabled, in a child process), the real-time
 factor of the paper mission at 1 kHz physics, the wall time of the paper-mass sweep, and the
-cost of MAVLink signing per frame (pack, verify, parse; docs/security.md).
+cost of MAVLink signing per frame (pack, verify, parse; docs/security.md), and the SITL stack
+over MAVLink (``stack``): the lockstep real-time factor, the realtime loop's late periods and
+setpoint age (docs/performance.md).
 Figures are best-of-N to damp the noise of a shared machine; ratios are taken within one run.
 """
 
@@ -170,6 +172,37 @@ def signing_costs(n: int, repeat: int = 5) -> dict[str, float]:
     }
 
 
+def stack(realtime: bool, mission: str = "paper-mass") -> dict[str, Any]:
+    """One ``longline fly`` of an example mission (plant and companion as processes on loopback
+    UDP): lockstep — its real-time factor (vehicle seconds per wall second over the flight) and
+    the CPU seconds both processes spent per flown second; realtime — the fraction of late
+    control periods and the setpoint age (the plant's wall time from sending a load state to
+    receiving the setpoint that answers it), docs/performance.md."""
+    mode = "realtime" if realtime else "lockstep"
+    with tempfile.TemporaryDirectory() as d:
+        # the CLI in a child process: the flight's own output stays out of this one's (--json)
+        subprocess.run([sys.executable, "-P", "-m", "longline", "fly", str(EXAMPLES / f"{mission}.yaml"), "--out", d]
+                       + (["--realtime"] if realtime else []), capture_output=True, text=True)
+        s, ps = {}, {}
+        for name, into in (("summary.json", s), ("plant-stats.json", ps)):
+            try:
+                into.update(json.loads((Path(d) / name).read_text()))
+            except (OSError, ValueError):
+                pass
+    cpu = [s.get("cpu_time_s"), ps.get("cpu_flight_s")]
+    flown = s.get("sim_time_s")
+    res: dict[str, Any] = {
+        f"{mode}_status": s.get("status"), f"{mode}_sim_time_s": flown,
+        f"{mode}_realtime_factor": s.get("vehicle_clock_rate"),
+        f"{mode}_late_fraction": s.get("late_fraction"),
+        f"{mode}_setpoint_age_ms_p50": None if ps.get("setpoint_age_us_p50") is None else ps["setpoint_age_us_p50"] / 1e3,
+        f"{mode}_setpoint_age_ms_p99": None if ps.get("setpoint_age_us_p99") is None else ps["setpoint_age_us_p99"] / 1e3,
+        f"{mode}_cpu_s_per_sim_s": (sum(cpu) / flown) if None not in cpu and flown else None,
+        f"{mode}_load_avg_1min": os.getloadavg()[0],
+    }
+    return res
+
+
 def run(quick: bool = False) -> dict[str, Any]:
     n = 2_000 if quick else 20_000
     res: dict[str, Any] = {"jit": JIT_ENABLED, "cores": os.cpu_count()}
@@ -180,4 +213,7 @@ def run(quick: bool = False) -> dict[str, Any]:
     res.update(signing_costs(n))
     res.update(mission_rtf(1 if quick else 3))
     res.update(sweep_wall())
+    res.update(stack(realtime=False))
+    if not quick:
+        res.update(stack(realtime=True))
     return res

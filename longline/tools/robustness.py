@@ -237,7 +237,7 @@ def plan_runs(base: Mission, grid: str = "default") -> list[tuple[GridPoint, str
 
 def run(out: Path, jobs: int | None = None, progress: bool = True, dask: str | None = None,
         dask_timeout_s: float = 10.0, mission: Path | None = None, grid: str = "default") -> dict[str, Any]:
-    """Fly the grid into ``out`` (``longline.tools.sweep.run_sweep`` calls this for ``robustness``);
+    """Fly the grid into ``out`` (``longline.tools.sweeps.run_sweep`` calls this for ``robustness``);
     returns the ``sweep.json`` content."""
     import dataclasses
     import json

@@ -493,10 +493,8 @@ def run_sweep(name: str | SweepDef, out: Path, jobs: int | None = None, progress
         raise SweepError(f"dask timeout must be a positive number of seconds, got {dask_timeout_s}")
     if dask is not None:
         dask = check_address(dask)
-    if sd.name == "robustness" and sd is SWEEPS["robustness"]:  # both controllers, sampled or full
-        from longline.tools import robustness
-
-        return robustness.run(out, jobs, progress, dask, dask_timeout_s, mission, grid or "default")
+    if sd.name == "robustness" and sd is SWEEPS["robustness"]:
+        raise SweepError("the robustness sweep flies both controllers: longline.tools.sweeps.run_sweep")
     if grid is not None:
         raise SweepError(f"--grid: only the robustness sweep has a grid choice, not {sd.name}")
     points = plan(sd, base_mission(sd, mission))

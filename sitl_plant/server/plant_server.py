@@ -53,9 +53,17 @@ from sitl_plant.server.stats import Stats, write_stats  # noqa: E402
 from sitl_plant.server.telemetry import (AUTOPILOT_COMP, DEFAULT_RATES_HZ, IDLE_STREAMS,  # noqa: E402,F401
                                          LOAD_COMP, LOCKSTEP_BUNDLE, REQUESTABLE, SENSORS,  # noqa: F401
                                          SYSID, make, named_values)
+from sitl_plant.server.telemetry import CODECS, wire_values  # noqa: E402
+from longline.base import mavwire as mw  # noqa: E402
 
 PLANT_LINK_ID = 1  # MAVLink signing link id of everything the plant sends (one frame goes to every link)
 TLOG_FLUSH_S = 0.5
+BATCH_BYTES = 1400  # frames of one instant share a datagram up to this size (below a 1500-byte MTU)
+
+
+_SETPOINT = mw.WireCodec(mavlink.MAVLink_set_attitude_target_message)
+_RX_EXTRA = {_SETPOINT.id: _SETPOINT.crc_extra}
+_RX_SIZE = {_SETPOINT.id: _SETPOINT.size}
 
 
 def _crc16(b: bytes) -> int:
@@ -128,6 +136,12 @@ class PlantServer(Sensing, Commands, Parameters):
         self._last_setpoint_wall = time.monotonic()
         self._statustext_budget = (0.0, 0)
         self._sent_at: dict[int, int] = {}
+        self._batch: list[bytes] | None = None  # frames collected by _batched
+        # setpoint age (docs/performance.md): wall time from sending the load state stamped T to
+        # receiving the first setpoint stamped T; and the CPU time of the flown part
+        self._state_sent: dict[int, float] = {}  # time_boot_ms -> perf_counter at send
+        self.setpoint_age_us: list[float] = []
+        self._cpu_flight0 = math.nan  # process CPU time at the first airborne setpoint
         #: the mission store on the wire (docs/mission-protocol.md)
         self.missions = Missions(lambda m, dest: self.send(AUTOPILOT_COMP, m, dest), SYSID, AUTOPILOT_COMP, log=self.log)
         for mid in REQUESTABLE:  # load the compiled helpers the telemetry uses before serving
@@ -156,7 +170,15 @@ class PlantServer(Sensing, Commands, Parameters):
         enc = self.enc[comp]
         if self.verifier is not None:  # signing timestamps follow the wall clock, never simulated time
             enc.signing.timestamp = sg.outgoing_timestamp(enc.signing.timestamp, sg.timestamp_from_unix(time.time()))
-        buf = msg.pack(enc)
+        self._send_buf(msg.pack(enc), dest)
+
+    def _send_buf(self, buf: bytes, dest: tuple[Link, tuple[str, int]] | None = None) -> None:
+        """One frame to ``dest`` or to every peer; inside :meth:`_batched` the frames for every peer
+        are collected and go out together (one datagram, docs/performance.md)."""
+        self._write_tlog(buf)
+        if dest is None and self._batch is not None:
+            self._batch.append(buf)
+            return
         now = time.monotonic()
         targets = [dest] if dest else [(lk, a) for lk in self.links for a in lk.destinations(now)]
         for lk, addr in targets:
@@ -165,7 +187,36 @@ class PlantServer(Sensing, Commands, Parameters):
                 self.stats.tx_frames += 1
             except OSError:
                 pass
-        self._write_tlog(buf)
+
+    def _batched(self, fn: Callable[..., Any], *args: Any) -> Any:
+        """Run ``fn``; what it sends to every peer leaves at its end, whole frames packed into
+        datagrams of at most ``BATCH_BYTES`` (a client reads the instant's frames in one read)."""
+        if self._batch is not None:  # already collecting
+            return fn(*args)
+        self._batch = []
+        try:
+            return fn(*args)
+        finally:
+            frames_, self._batch = self._batch, None
+            if frames_:
+                now = time.monotonic()
+                targets = [(lk, a) for lk in self.links for a in lk.destinations(now)]
+                chunks, cur, size = [], [], 0
+                for f in frames_:
+                    if cur and size + len(f) > BATCH_BYTES:
+                        chunks.append(cur)
+                        cur, size = [], 0
+                    cur.append(f)
+                    size += len(f)
+                chunks.append(cur)
+                for chunk in chunks:
+                    data = b"".join(chunk)
+                    for lk, addr in targets:
+                        try:
+                            lk.sock.sendto(data, addr)
+                            self.stats.tx_frames += len(chunk)
+                        except OSError:
+                            pass
 
     def statustext(self, severity: int, text: str) -> None:
         self.send(AUTOPILOT_COMP, mavlink.MAVLink_statustext_message(severity, text[:50].encode()))
@@ -202,6 +253,10 @@ class PlantServer(Sensing, Commands, Parameters):
     def send_stream(self, mid: int, dest=None) -> None:
         if dest is None:
             self._sent_at[mid] = self.st.t_us
+            if mid == mavlink.MAVLINK_MSG_ID_ODOMETRY:  # the report a companion answers
+                self._state_sent[self.st.t_us // 1000] = time.perf_counter()
+                if len(self._state_sent) > 256:
+                    del self._state_sent[next(iter(self._state_sent))]
         if mid == mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT:
             self._send_named_values()
             return
@@ -209,6 +264,10 @@ class PlantServer(Sensing, Commands, Parameters):
             hb_load = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GENERIC, mavlink.MAV_AUTOPILOT_INVALID,
                                                         0, 0, mavlink.MAV_STATE_ACTIVE, 3)
             self.send(LOAD_COMP, hb_load, dest)
+        if self.verifier is None and mid in CODECS:  # packed by struct directly (longline.base.mavwire)
+            comp, values = wire_values(mid, self.st, self.reading())
+            self._send_buf(CODECS[mid].frame(SYSID, comp, self.enc[comp].seq, *values), dest)
+            return
         made = self.make(mid)
         if made is not None:
             self.send(made[0], made[1], dest)
@@ -238,7 +297,7 @@ class PlantServer(Sensing, Commands, Parameters):
                     break
                 except OSError:
                     break
-                self._receive(lk, addr, data)
+                self._batched(self._receive, lk, addr, data)
 
     def _receive(self, lk: Link, addr: tuple[str, int], data: bytes) -> None:
         if self.verifier is not None:  # only verified frames go on; an address that sent none is no peer
@@ -260,6 +319,17 @@ class PlantServer(Sensing, Commands, Parameters):
                     self.send_stream(mid, (lk, addr))
                 self._send_bundle(force=True)
         peer.last_rx = now
+        fast = self._fast_decode(data) if self.verifier is None else None
+        if fast is not None:
+            for msg, frame in fast:
+                self.stats.rx_frames += 1
+                self._write_tlog(frame)
+                try:
+                    self._handle(lk, addr, msg)
+                except Exception as e:  # noqa: BLE001 - counted and logged, never fatal
+                    self.stats.rx_bad += 1
+                    self.log(f"[plant] error handling {msg.get_type()}: {type(e).__name__}: {e}")
+            return
         try:
             msgs = peer.parser.parse_buffer(data) or []
         except Exception:  # noqa: BLE001 - a malformed frame must never stop the vehicle
@@ -288,6 +358,14 @@ class PlantServer(Sensing, Commands, Parameters):
                 self.stats.rx_bad += 1
                 self.log(f"[plant] error handling {name}: {type(e).__name__}: {e}")
 
+    def _fast_decode(self, data: bytes) -> list[tuple[Any, bytes]] | None:
+        """A datagram of setpoints only, decoded by ``longline.base.mavwire`` (``(message, frame)``
+        each); None for anything else (pymavlink's parser then takes the whole datagram)."""
+        parts = mw.split(data, _RX_EXTRA, _RX_SIZE)
+        if any(p[0] < 0 for p in parts):
+            return None
+        return [(_SETPOINT.decode(payload, sysid, compid), frame) for _, sysid, compid, payload, frame in parts]
+
     def _signing_rejected(self, addr: tuple[str, int]) -> None:
         """Log dropped frames at most once per second (a flood must not flood the log)."""
         now = time.monotonic()
@@ -306,6 +384,11 @@ class PlantServer(Sensing, Commands, Parameters):
             return
         name = msg.get_type()
         if name == "SET_ATTITUDE_TARGET":
+            sent = self._state_sent.pop(msg.time_boot_ms, None)
+            if sent is not None and len(self.setpoint_age_us) < 1_000_000:
+                self.setpoint_age_us.append((time.perf_counter() - sent) * 1e6)
+            if math.isnan(self._cpu_flight0) and self.st.armed and not self.st.pinned:
+                self._cpu_flight0 = time.process_time()  # (slow in some sandboxes: read twice per run)
             self._on_setpoint(msg)
         elif name in ("COMMAND_LONG", "COMMAND_INT"):
             if self._for_us(msg):
@@ -422,7 +505,7 @@ class PlantServer(Sensing, Commands, Parameters):
                 wall0, sim0 = time.monotonic(), self.st.t_us
                 n = 1
             if n > 0:
-                self._advance(n)
+                self._batched(self._advance, n)
             self._housekeeping()
 
     def _run_lockstep(self) -> None:
@@ -454,6 +537,23 @@ class PlantServer(Sensing, Commands, Parameters):
             self.log(f"[plant] signing counters: {self.verifier.counters.as_dict()}")
         if self.stats_path is not None:
             write_stats(self.stats_path, self.stats, self.st, self.verifier)
+            self._write_speed_stats(self.stats_path)
+
+    def _write_speed_stats(self, path: Path) -> None:
+        """Add the setpoint age percentiles and the CPU time to the stats file (docs/performance.md)."""
+        import json
+
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, ValueError):
+            return
+        age = sorted(self.setpoint_age_us)
+        data["setpoint_age_us_p50"] = age[len(age) // 2] if age else None
+        data["setpoint_age_us_p99"] = age[int(len(age) * 0.99)] if age else None
+        data["setpoint_age_n"] = len(age)
+        data["cpu_time_s"] = cpu = time.process_time()
+        data["cpu_flight_s"] = None if math.isnan(self._cpu_flight0) else cpu - self._cpu_flight0  # to the end
+        path.write_text(json.dumps(data, indent=2) + "\n")
 
 def serve(cfg: PlantConfig, urls: list[str], clock: Clock, **kw: Any) -> Stats:
     return PlantServer(cfg, urls, clock, **kw).run()

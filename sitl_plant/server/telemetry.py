@@ -13,6 +13,7 @@ from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 from typing import Any  # noqa: E402
 
 from longline.base import frames  # noqa: E402
+from longline.base.mavwire import WireCodec  # noqa: E402
 from sitl_plant import autopilot as ap  # noqa: E402
 from sitl_plant.params import PlantConfig  # noqa: E402
 from sitl_plant.realistic import SensorReading  # noqa: E402
@@ -132,3 +133,28 @@ def named_values(st: ap.VehicleState, rd: SensorReading) -> list[tuple[bytes, fl
     if st.real is not None:  # the realistic plant's contact state (truth, for tests and logs)
         out += [(b"LOAD_GND", st.real.load_on_ground), (b"CABLE_TAUT", st.real.taut)]
     return out
+
+
+#: the lockstep bundle's messages packed by ``struct`` directly (``longline.base.mavwire``): the
+#: same bytes as ``make`` + pymavlink's pack, a fraction of the time (docs/performance.md)
+CODECS = {cls.id: WireCodec(cls) for cls in (mavlink.MAVLink_attitude_quaternion_message,
+                                             mavlink.MAVLink_local_position_ned_message,
+                                             mavlink.MAVLink_odometry_message)}
+_NAN = float("nan")
+_ODOM_TAIL = (_NAN,) * 4  # q: a point mass has no attitude
+_ODOM_COV = (_NAN,) + (0.0,) * 20  # NaN first element: covariance unknown
+
+
+def wire_values(mid: int, st: ap.VehicleState, rd: SensorReading) -> tuple[int, tuple]:
+    """``(component, values in wire order)`` of a message of ``CODECS``: what ``make`` puts in it."""
+    M = mavlink
+    if mid == M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
+        return AUTOPILOT_COMP, (st.t_us // 1000, *frames.quat_ned_frd_from_world_flu(rd.quat),
+                                *frames.frd_from_flu(rd.w_q), 0.0, 0.0, 0.0, 0.0)
+    if mid == M.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+        return AUTOPILOT_COMP, (st.t_us // 1000, *frames.ned_from_world(rd.p_q), *frames.ned_from_world(rd.v_q))
+    if mid == M.MAVLINK_MSG_ID_ODOMETRY:
+        return LOAD_COMP, (st.t_us, *frames.ned_from_world(rd.p_l), *_ODOM_TAIL, *frames.ned_from_world(rd.v_l),
+                           _NAN, _NAN, _NAN, *_ODOM_COV, *_ODOM_COV, M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_NED,
+                           0, M.MAV_ESTIMATOR_TYPE_UNKNOWN, 100)
+    raise KeyError(mid)

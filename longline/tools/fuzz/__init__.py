@@ -12,7 +12,7 @@ or ignore without any change of state (damaged frames, frames for other systems,
 setpoints, refused commands and parameters, messages it does not act on).
 
 The same generator serves two drivers: :class:`RandomDraw` (a seeded ``random.Random``, the
-``longline fuzz`` command) and the hypothesis tests (``tests/test_fuzz.py``), which implement
+``longline fuzz`` command) and the hypothesis tests (``tests/tools/test_fuzz.py``), which implement
 :class:`Draw` with ``st.data()`` so that hypothesis searches and shrinks the very same structure.
 
 The adapters run it against real processes on loopback UDP: :func:`fuzz_plant` (a ``longline

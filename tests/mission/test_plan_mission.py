@@ -1,0 +1,134 @@
+"""A MAVLink mission / QGroundControl plan as a longline mission (mission/plan_mission.py), the
+geofence refusal at upload, and the companion's download client (companion/node/mission_download.py,
+its pure part) against the plant's store (sitl_plant/mission_store.py) in process."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from companion.node import mission_download as md
+from mission import items as mi
+from mission import qgc_plan as q
+from mission.plan_mission import RouteError, load_plan_data, mission_data
+from mission.schema import MissionError, load_mission, parse_mission
+from sitl_plant import mission_store as ms
+
+EX = Path(__file__).resolve().parents[2] / "mission" / "examples"
+
+
+def test_delivery_plan_becomes_a_route_mission_with_place_fence_and_rally_landing():
+    m = load_mission(EX / "delivery-payload-place.plan")  # load_mission takes .plan
+    wps = m.route.waypoints
+    assert [(round(w.x_m, 1), round(w.y_m, 1)) for w in wps] == [(5.0, 0.0), (10.0, 0.0)]
+    assert wps[1].place and not wps[0].place and wps[1].release_kg is None  # paper plant: keeps its load
+    assert wps[0].speed_m_s == 0.5 and m.route.landing_speed_m_s == 0.5
+    # RTL: to the rally point (3 m east of home), the nearest one to the last waypoint
+    assert (round(m.landing.x_m, 2), round(m.landing.y_m, 2)) == (0.0, -3.0)
+    # cruise altitude 1.5 m = cable 0.75 m + beta1 + beta8^2 / (2 beta9)
+    b = m.betas
+    assert b.liftoff_height_m + b.climb_rate_m_s ** 2 / (2 * b.vertical_decel_m_s2) + 0.75 == pytest.approx(1.5)
+    assert m.geofence is not None and len(m.geofence.zones) == 2
+
+
+def test_realistic_base_releases_the_whole_load_at_the_place():
+    base = load_mission(EX / "paper-mass-realistic.yaml")
+    m = parse_mission(load_plan_data(EX / "delivery-payload-place.plan", base))
+    assert m.realistic and m.route.waypoints[1].release_kg == "all"
+    assert m.vehicle == base.vehicle and m.companion == base.companion
+
+
+def test_a_route_across_an_exclusion_zone_is_refused_at_upload(tmp_path):
+    d = json.loads((EX / "delivery-payload-place.plan").read_text())
+    circle = d["geoFence"]["circles"][0]["circle"]
+    circle["center"] = [47.3977869, 8.545594]  # onto the first waypoint's track
+    p = tmp_path / "fenced.plan"
+    p.write_text(json.dumps(d))
+    with pytest.raises(MissionError, match="geofence: the route is refused: leg 1 .* crosses exclusion circle 0"):
+        load_mission(p)
+
+
+def test_items_a_mission_cannot_say_are_named():
+    home = q.read_plan(EX / "delivery-payload-place.plan").home
+    items = list(q.read_plan(EX / "delivery-payload-place.plan").items)
+    items[2] = items[2]._replace(z=5.0)  # a waypoint 3.5 m above the cruise altitude
+    with pytest.raises(RouteError, match="item 2: altitude 5.00 m differs"):
+        mission_data(mi.to_route(items, home))
+    low = [items[0]._replace(z=0.9)] + list(q.read_plan(EX / "delivery-payload-place.plan").items[1:])
+    with pytest.raises(RouteError, match="item 0: altitude 0.90 m is too low"):
+        mission_data(mi.to_route(low, home))
+
+
+def _store():
+    return ms.new_store(ms.StoreConfig(check_item=mi.check_item, check_mission=mi.check_mission))
+
+
+def _to_store(name: str, f: dict, src=(1, 191)):
+    return ms.incoming(name, f, *src)
+
+
+def _from_store(o) -> tuple[str, dict]:
+    return o.NAME, o._asdict()
+
+
+def _upload(st, items, t=0):
+    st, out = ms.handle(st, t, ms.MissionCount(255, 190, 1, 1, len(items), 0))
+    for it in items:
+        st, out = ms.handle(st, t, ms.MissionItemInt(255, 190, 1, 1, *(getattr(it, k) for k in (
+            "seq", "frame", "command", "current", "autocontinue", "param1", "param2", "param3", "param4",
+            "x", "y", "z")), 0))
+    assert out[0].type == ms.ACCEPTED
+    return st
+
+
+def test_download_client_against_the_store_with_losses_and_retries():
+    items = q.read_plan(EX / "delivery-payload-place.plan").items
+    st = _upload(_store(), items)
+    t = 0
+    d, out = md.begin(t, (1, 1))
+    lost = {2}  # the first request for item 2 is lost: the client asks again after its timeout
+    for _ in range(100):
+        replies = []
+        for name, f in out:
+            if name == "MISSION_REQUEST_INT" and f["seq"] in lost:
+                lost.discard(f["seq"])
+                continue
+            st, rep = ms.handle(st, t, _to_store(name, f))
+            replies += rep
+        out = []
+        for r in replies:
+            d, o = md.on_message(d, t, *(_from_store(r)[0],), (1, 1), _from_store(r)[1])
+            out += o
+        if d.result is not None:
+            break
+        t += int(md.ITEM_TIMEOUT_S * 1e6) + 1
+        d, o = md.tick(d, t)
+        out += o
+    assert d.result == "ok"
+    assert [mi.as_item(md._item(f)) for f in d.items] == [it._replace(current=int(it.seq == 0)) for it in items]
+    assert out == [("MISSION_ACK", {"target_system": 1, "target_component": 1, "type": 0, "mission_type": 0})]
+
+
+def test_download_client_gives_up_after_its_retries_and_ignores_strays():
+    d, out = md.begin(0, (1, 1))
+    assert out[0][0] == "MISSION_REQUEST_LIST"
+    d, o = md.on_message(d, 0, "MISSION_ITEM_INT", (1, 1), {"seq": 0, "mission_type": 0})
+    assert o == [] and d.count is None  # an item before the count: ignored
+    d, o = md.on_message(d, 0, "MISSION_COUNT", (9, 1), {"count": 3, "mission_type": 0})
+    assert d.count is None, "another system's count"
+    t = 0
+    for _ in range(md.RETRIES + 1):
+        t += int(md.ITEM_TIMEOUT_S * 1e6) + 1
+        d, o = md.tick(d, t)
+    assert d.result.startswith("no MISSION_COUNT") and o[0][1]["type"] == md.CANCELLED
+
+
+def test_every_item_is_reached_by_some_leg():
+    plan = q.read_plan(EX / "delivery-payload-place.plan")
+    route = q.plan_route(plan)
+    m = parse_mission(mission_data(route))
+    groups = md.leg_item_seqs(route, m, len(plan.items))
+    assert groups == [(2, 1), (3,), (4,)]  # seq 0 (takeoff) is reached at lift-off
+    assert sorted(s for g in groups for s in g) == [1, 2, 3, 4]
