@@ -27,7 +27,10 @@ REPO = Path(__file__).resolve().parents[2]
 LONGLINE_EXE = Path(sys.executable).with_name("longline")
 LONGLINE = [sys.executable, "-m", "longline"]
 ENV = dict(os.environ, MPLBACKEND="Agg")
-EXAMPLE_FILES = sorted(EXAMPLES.glob("*.yaml"))
+#: every example flies in process, but the ArduPilot one: it is scaled to arducopter's own vehicle and
+#: flown against it (tests/processes/test_ardupilot_sitl.py); in process it times out after its
+#: hand-over to ArduPilot's LAND, which the simulator does not have (docs/ardupilot.md)
+EXAMPLE_FILES = sorted(p for p in EXAMPLES.glob("*.yaml") if p.stem != "ardupilot-slung-payload")
 EXAMPLE_IDS = [p.stem for p in EXAMPLE_FILES]
 
 SUMMARY_KEYS = {"sim_time_s", "wall_time_s", "realtime_factor", "final_location",
@@ -146,11 +149,11 @@ def test_sim_example(example_runs, stem, check_png):
     assert s["sim_time_s"] == pytest.approx(t[-1], abs=1e-6)
     last = rows[-1]
     assert s["final_location"] == int(last[c["location"]])
-    # the true mass follows the mission's events
+    # the true mass follows the mission's events and its route's releases
+    drops = [e.mass_change_kg for e in m.events] + [d for _, d in m.route_releases]
     assert rows[0][c["mass_true_kg"]] == pytest.approx(m.vehicle.load_mass_kg)
-    assert last[c["mass_true_kg"]] == pytest.approx(
-        m.vehicle.load_mass_kg + sum(e.mass_change_kg for e in m.events))
-    assert len(s["mass_settle_s"]) == 1 + len(m.events)
+    assert last[c["mass_true_kg"]] == pytest.approx(max(0.0, m.vehicle.load_mass_kg + sum(drops)))
+    assert len(s["mass_settle_s"]) == 1 + len(drops)
     assert all(x is not None and x < 10.0 for x in s["mass_settle_s"]), s["mass_settle_s"]
     assert last[c["mass_est_kg"]] == pytest.approx(last[c["mass_true_kg"]], rel=FINAL_MASS_REL.get(stem, 0.02))
     if m.phases == "full":
@@ -176,17 +179,17 @@ def test_sim_example(example_runs, stem, check_png):
 def test_readme_setup_command(tmp_path, check_png):
     """The README's second set-up command, exactly as written, from a copy of the repo layout."""
     readme = (REPO / "README.md").read_text(encoding="utf-8")
-    block = re.search(r"## Set up and run\s+```bash\n(.*?)```", readme, re.S)
+    block = re.search(r"## Set up and run\n.*?```bash\n(.*?)```", readme, re.S)
     assert block, "README has no 'Set up and run' bash block"
     lines = [ln.strip() for ln in block.group(1).splitlines() if ln.strip()]
-    assert len(lines) == 2 and lines[0].startswith("python3 -m pip install -e")
+    assert len(lines) == 2 and lines[0].startswith("python3 -m venv .venv && .venv/bin/python -m pip install -e")
     command = lines[1]
-    assert command == "longline fly mission/examples/paper-mass.yaml --out runs/paper-mass"
+    assert command == ".venv/bin/longline fly mission/examples/paper-mass.yaml --out runs/paper-mass"
 
     shutil.copytree(EXAMPLES, tmp_path / "mission" / "examples",
                     ignore=shutil.ignore_patterns("__pycache__", "*.py"))
     argv = shlex.split(command)
-    assert argv[0] == "longline"
+    assert argv[0] == ".venv/bin/longline"  # this test's venv stands in for the clone's .venv
     assert LONGLINE_EXE.exists(), f"no longline entry point next to {sys.executable}"
     proc = run([str(LONGLINE_EXE)] + argv[1:], cwd=tmp_path)
     assert proc.returncode == 0, detail(proc)
