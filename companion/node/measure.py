@@ -8,7 +8,7 @@ rate) the cable is estimated between reports: from the last report's cable direc
 is integrated forward with u = f R e3 from the last thrust sent and the measured attitude, and
 the load is put a cable length below the current quad (eq 1; docs/companion.md).
 
-With ``estimator=True`` (the default) the low-rate path is the cable-state EKF instead
+With ``estimator=True`` the low-rate path is the cable-state EKF instead
 (``companion.cable_estimator``, docs/estimator.md): predicted at every quad report with the
 thrust form of eqs (1), (12) (the link gives no IMU), corrected by each load report at its own
 stamp (latency compensated by re-propagation), slack-aware. The control-rate path (a load report
@@ -52,7 +52,9 @@ def cable_measurement(p_l, v_l, p_q, v_q, quat) -> Measurement | None:
 class LoadMeasurement:
     """The measurement for the latest quad state (keeps the estimate between load reports)."""
 
-    def __init__(self, estimator: bool = True, rate_hz: float = 250.0) -> None:
+    def __init__(self, estimator: bool = False, rate_hz: float = 250.0) -> None:
+        # the EKF path is off by default until it flies the low-rate MAVLink scenarios
+        # (tests/processes/test_companion_lowrate.py) as well as the eq-12 bridge does
         self.report_t_us = -1  # stamp of the load report the estimate started from
         self.est: tuple | None = None  # (q, w_c, t_us) of the estimate
         self.estimator = estimator

@@ -200,7 +200,7 @@ def test_compiled_estimator_matches_the_interpreted_one(tmp_path):
         np.save({str(path)!r}, _synthetic_run())
     """)
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # the repository
     subprocess.run([sys.executable, "-c", code], env=env, check=True, cwd=root, timeout=300)
     slow = np.load(path)
     assert fast.shape == slow.shape

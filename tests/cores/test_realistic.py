@@ -397,7 +397,7 @@ def test_compiled_and_interpreted_give_the_same_numbers(tmp_path):
         np.save({str(path)!r}, scenario())
     """)
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # the repository
     subprocess.run([sys.executable, "-c", code], env=env, check=True, cwd=root, timeout=300)
     slow = np.load(path)
     assert fast.shape == slow.shape

@@ -38,7 +38,7 @@ def test_compiled_kernel_matches_the_interpreted_equations(tmp_path, name):
         np.save({str(path)!r}, _run({STEPS}, {name!r}))
     """)
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # the repository
     subprocess.run([sys.executable, "-c", code], env=env, check=True, cwd=root, timeout=300)
     slow = np.load(path)
     assert fast.shape == slow.shape == (STEPS, fast.shape[1])
