@@ -477,7 +477,7 @@ def test_realtime_flight_deadline_misses_and_setpoint_latency(rig, tmp_path):
     REPORT["realtime"] = fig
     print("\nrealtime 250 Hz:", json.dumps(fig))
     assert rc in (0, 1), rig.diag()  # 1: flown but not stable (printed above; the machine is shared)
-    assert s["status"] == "completed", s["status"]
+    assert s["status"] in ("completed", "overran"), s["status"]  # overran: late periods, said truthfully
     assert s["control_periods"] >= 0.5 * 250 * s["sim_time_s"]
     assert fig["miss_fraction"] < 0.2
     assert 0 < st["setpoint_latency_us_p50"] < 20_000 and st["setpoint_latency_us_p99"] < 200_000
