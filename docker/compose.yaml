@@ -134,7 +134,7 @@ services:
     profiles: ["monitor"]
     command: >-
       monitor --vehicle ${VEHICLE:-vehicle1} --zenoh tcp/router:7447
-      --zenoh-credentials /etc/longline/zenoh/observer.cred --record /data/telemetry.csv
+      --zenoh-credentials /etc/longline/zenoh/observer.cred --record /data/telemetry.csv --timeout-s 300
     volumes:
       - logs:/data
       - ${ZENOH_SECURITY:-./zenoh}/observer.cred:/etc/longline/zenoh/observer.cred:ro
