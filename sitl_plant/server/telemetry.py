@@ -121,7 +121,10 @@ def make(mid: int, st: ap.VehicleState, rd: SensorReading, cfg: PlantConfig,
             nan, nan, nan, cov, cov, 0, M.MAV_ESTIMATOR_TYPE_UNKNOWN, 100)
     if mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
         caps = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-                | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET)
+                | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+                # the mission protocol (sitl_plant/server/missions.py): INT items, fence, rally
+                | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+                | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
         return AUTOPILOT_COMP, M.MAVLink_autopilot_version_message(
             caps, (1 << 24) | (15 << 16) | (0xFF), 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 1)
     return None
