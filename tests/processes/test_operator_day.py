@@ -324,6 +324,7 @@ def test_many_flights_from_where_the_vehicle_rests(rig, tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.soak
 def test_a_restarted_plant_is_a_new_vehicle_and_the_companion_is_ready_for_it(rig, tmp_path):
     """Restarting only the plant left the companion stuck ("flight finished: None", "land denied:
     disarmed"): restarted under an idle companion, the next start flies; restarted mid-flight,

@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[2]
 IMAGE = os.environ.get("LONGLINE_BASE_IMAGE", "longline-base:bookworm")
 EXCLUDE = (".venv", "runs", ".git", "docker/wheels", "build", "dist", ".pytest_cache", ".hypothesis")
 
-pytestmark = [pytest.mark.slow,
+pytestmark = [pytest.mark.slow, pytest.mark.soak,
               pytest.mark.skipif(os.environ.get("LONGLINE_SKIP_DOCKER") == "1", reason="LONGLINE_SKIP_DOCKER=1")]
 
 

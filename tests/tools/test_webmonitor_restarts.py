@@ -28,7 +28,7 @@ pytest.importorskip("aiohttp")
 ROOT = Path(__file__).resolve().parents[2]
 MISSION = ROOT / "mission" / "examples" / "paper-mass.yaml"
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.soak]
 
 
 class PageClient:
