@@ -18,6 +18,7 @@ import signal as _signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 import uuid
 from pathlib import Path
@@ -400,3 +401,35 @@ class Rig:
             p.stop()
         if self.plant is not None:
             self.plant.stop()
+
+
+class TelemetryWatcher:
+    """Telemetry of one vehicle as a Zenoh session receives it: ``telemetry/state`` samples and
+    ``telemetry/event`` events (docs/zenoh.md), kept in order; the session stays the caller's."""
+
+    def __init__(self, session: Any, vehicle: str):
+        self.states: list[dict] = []
+        self.events: list[dict] = []
+        self._lock = threading.Lock()
+
+        def rec(into: list):
+            def cb(sample):
+                d = json.loads(sample.payload.to_string())
+                with self._lock:
+                    into.append(d)
+            return cb
+
+        self.subs = [session.declare_subscriber(f"longline/{vehicle}/telemetry/state", rec(self.states)),
+                     session.declare_subscriber(f"longline/{vehicle}/telemetry/event", rec(self.events))]
+
+    def last(self) -> dict | None:
+        with self._lock:
+            return self.states[-1] if self.states else None
+
+    def texts(self) -> list[str]:
+        with self._lock:
+            return [str(e.get("text")) for e in self.events]
+
+    def close(self) -> None:
+        for s in self.subs:
+            s.undeclare()

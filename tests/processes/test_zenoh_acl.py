@@ -29,7 +29,6 @@ import socket
 import statistics
 import subprocess
 import sys
-import threading
 import time
 import uuid
 from pathlib import Path
@@ -38,7 +37,7 @@ from typing import Any
 import pytest
 import yaml
 
-from longline.tools.harness import PlantProcess, Proc, free_tcp_port, free_udp_port, run_longline, start_router, wait_until
+from longline.tools.harness import PlantProcess, Proc, TelemetryWatcher, free_tcp_port, free_udp_port, run_longline, start_router, wait_until
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "mission" / "examples"
@@ -73,37 +72,6 @@ def open_as(sec: "Security", who: str):
     from longline.base.zenoh_config import zenoh_config
 
     return zenoh.open(zenoh_config(sec.endpoint, None, sec.cred[who]))
-
-
-class Watcher:
-    """Telemetry of one vehicle as received by a session (state samples and events)."""
-
-    def __init__(self, session: Any, vehicle: str):
-        self.states: list[dict] = []
-        self.events: list[dict] = []
-        self._lock = threading.Lock()
-
-        def rec(into: list):
-            def cb(sample):
-                d = json.loads(sample.payload.to_string())
-                with self._lock:
-                    into.append(d)
-            return cb
-
-        self.subs = [session.declare_subscriber(f"longline/{vehicle}/telemetry/state", rec(self.states)),
-                     session.declare_subscriber(f"longline/{vehicle}/telemetry/event", rec(self.events))]
-
-    def last(self) -> dict | None:
-        with self._lock:
-            return self.states[-1] if self.states else None
-
-    def texts(self) -> list[str]:
-        with self._lock:
-            return [str(e.get("text")) for e in self.events]
-
-    def close(self) -> None:
-        for s in self.subs:
-            s.undeclare()
 
 
 def secret(path: Path, text: str) -> Path:
@@ -267,7 +235,7 @@ def test_operator_commands_while_rogue_sessions_are_refused_and_change_nothing(s
         veh = open_as(sec, "vehicle")  # a stolen companion credential
         peer = zenoh.open(client_config(sec.endpoint, mode="peer"))  # a peer on the LAN, no credentials
         sessions += [op, obs, forger, veh, peer]
-        op_w, obs_w = Watcher(op, vehicle), Watcher(obs, vehicle)
+        op_w, obs_w = TelemetryWatcher(op, vehicle), TelemetryWatcher(obs, vehicle)
         entities += [op_w, obs_w]
         wait_until(lambda: "zenoh node up" in comp.text() or comp.p.poll() is not None, 180,
                    "the companion's Zenoh node", diag)
@@ -385,7 +353,7 @@ def test_operator_commands_while_rogue_sessions_are_refused_and_change_nothing(s
     finally:
         for e in entities:
             try:
-                e.close() if isinstance(e, Watcher) else e.undeclare()
+                e.close() if isinstance(e, TelemetryWatcher) else e.undeclare()
             except Exception:  # noqa: BLE001
                 pass
         for s in sessions:

@@ -21,7 +21,6 @@ from __future__ import annotations
 import json
 import shutil
 import subprocess
-import threading
 import time
 import uuid
 from pathlib import Path
@@ -31,7 +30,7 @@ import pytest
 import yaml
 
 from longline.tools.harness import ENV as _ENV
-from longline.tools.harness import PY, PlantProcess, Proc, free_tcp_port, free_udp_port, run_longline, start_router, wait_until
+from longline.tools.harness import PY, PlantProcess, Proc, TelemetryWatcher, free_tcp_port, free_udp_port, run_longline, start_router, wait_until
 
 ROOT = Path(__file__).resolve().parents[2]
 ENV = {k: v for k, v in _ENV.items() if k != "LONGLINE_ZENOH_CREDENTIALS"}
@@ -61,7 +60,7 @@ class Security:
         self.router = start_router(d, self.endpoint, d / "router.json5", env=ENV)
 
 
-class Watcher:
+class Watcher(TelemetryWatcher):
     """This test's own Zenoh subscriber (observer credentials): the telemetry as received."""
 
     def __init__(self, sec: Security, vehicle: str):
@@ -70,31 +69,10 @@ class Watcher:
         from longline.base.zenoh_config import zenoh_config
 
         self.session = zenoh.open(zenoh_config(sec.endpoint, None, sec.cred["observer"]))
-        self.states: list[dict] = []
-        self.events: list[dict] = []
-        self._lock = threading.Lock()
-
-        def rec(into: list):
-            def cb(sample):
-                d = json.loads(sample.payload.to_string())
-                with self._lock:
-                    into.append(d)
-            return cb
-
-        self.subs = [self.session.declare_subscriber(f"longline/{vehicle}/telemetry/state", rec(self.states)),
-                     self.session.declare_subscriber(f"longline/{vehicle}/telemetry/event", rec(self.events))]
-
-    def last(self) -> dict | None:
-        with self._lock:
-            return self.states[-1] if self.states else None
-
-    def texts(self) -> list[str]:
-        with self._lock:
-            return [str(e.get("text")) for e in self.events]
+        super().__init__(self.session, vehicle)
 
     def close(self) -> None:
-        for s in self.subs:
-            s.undeclare()
+        super().close()
         self.session.close()
 
 
