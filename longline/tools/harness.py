@@ -177,7 +177,7 @@ class PlantProcess(Proc):
         self.tlog = Path(workdir) / f"plant-{self.port}.tlog" if tlog else None
         self.stats_path = Path(workdir) / f"plant-{self.port}.json"
         args = ["plant", "--mavlink", self.url, "--clock", clock, *(["--tlog", str(self.tlog)] if tlog else []),
-                "--stats", str(self.stats_path), *extra]
+                "--stats", str(self.stats_path), *(extra or ())]
         super().__init__("plant", longline_cmd(*args), Path(workdir) / f"plant-{self.port}.log", env=env)
 
     @property

@@ -266,6 +266,21 @@ def flight_summaries(runs: Path) -> list[dict]:
     return [dict(row, summary=json.loads((runs / row["folder"] / "summary.json").read_text())) for row in index]
 
 
+def first_flight(rig, mission: Path, runs: Path):
+    """Plant and a long-running companion (``--out runs``), an observer; upload ``mission``,
+    start it, and wait for it to complete. Returns the observer and the vehicle name."""
+    rig.start_plant(mission)
+    rig.start_companion("--out", str(runs))
+    obs = observer(rig)
+    obs.wait_ready(timeout=600)  # a loaded machine: the companion's start-up takes minutes
+    v = rig.vehicle
+    ok(cli("mission", "upload", str(mission), "--vehicle", v), rig)
+    wait_idle(rig)
+    ok(cli("cmd", "start", "--vehicle", v), rig)
+    assert "flight finished: completed" in wait_finished(rig, obs, 1)
+    return obs, v
+
+
 @pytest.mark.slow
 def test_many_flights_from_where_the_vehicle_rests(rig, tmp_path):
     """One stack, four flights: a hop; the same mission again from where it landed (translated);
@@ -276,15 +291,7 @@ def test_many_flights_from_where_the_vehicle_rests(rig, tmp_path):
     back = write_mission(tmp_path / "back.yaml", start={"x_m": 6.0, "y_m": 0.0, "z_m": 0.0},
                          landing_point={"x_m": 0.0, "y_m": 0.0, "z_m": 0.0})
     runs = tmp_path / "runs"
-    rig.start_plant(hop)
-    rig.start_companion("--out", str(runs))
-    obs = observer(rig)
-    obs.wait_ready(timeout=600)  # a loaded machine: the companion's start-up takes minutes
-    v = rig.vehicle
-    ok(cli("mission", "upload", str(hop), "--vehicle", v), rig)
-    wait_idle(rig)
-    ok(cli("cmd", "start", "--vehicle", v), rig)
-    assert "flight finished: completed" in wait_finished(rig, obs, 1)
+    obs, v = first_flight(rig, hop, runs)
     wait_idle(rig)
     ok(cli("cmd", "start", "--vehicle", v), rig)  # the load rests 3 m from the start: flown from there
     assert "flight finished: completed" in wait_finished(rig, obs, 2)
@@ -331,15 +338,7 @@ def test_a_restarted_plant_is_a_new_vehicle_and_the_companion_is_ready_for_it(ri
     the flight ends link-lost (its record written) and the companion is idle again."""
     hop = write_mission(tmp_path / "hop.yaml")
     runs = tmp_path / "runs"
-    rig.start_plant(hop)
-    rig.start_companion("--out", str(runs))
-    obs = observer(rig)
-    obs.wait_ready(timeout=600)  # a loaded machine: the companion's start-up takes minutes
-    v = rig.vehicle
-    ok(cli("mission", "upload", str(hop), "--vehicle", v), rig)
-    wait_idle(rig)
-    ok(cli("cmd", "start", "--vehicle", v), rig)
-    assert "flight finished: completed" in wait_finished(rig, obs, 1)
+    obs, v = first_flight(rig, hop, runs)
     wait_idle(rig)
     rig.plant.stop()  # the vehicle's clock was at ~20 s; the new plant's starts at 0
     rig.start_plant(hop)
