@@ -433,14 +433,10 @@ def test_gripper_release_in_flight(plants):
         assert gripper(c, M.GRIPPER_ACTION_GRAB) == DENIED  # only release is supported
         assert load_values(c) == (pytest.approx(0.065, abs=1e-6), pytest.approx(0.02, abs=1e-6))
 
-        assert gripper(c, M.GRIPPER_ACTION_RELEASE) == ACCEPTED  # no amount: LL_GRIP_REL_KG 0 = all of it
-        load, rel = load_values(c)
-        assert load == 0.0 and rel == pytest.approx(LOAD_KG, abs=1e-6)
-        tension = c.wait(nvf("TENSION_N"), 2.0, "TENSION_N").value
-        assert tension == 0.0
-
-        assert gripper(c, M.GRIPPER_ACTION_RELEASE, 0.02) == DENIED  # no load left
-        assert load_values(c) == (0.0, pytest.approx(LOAD_KG, abs=1e-6))
+        # no amount: LL_GRIP_REL_KG 0 = all of it, which the paper plant's taut-cable model refuses
+        # (issue 12: a full release needs realism.model: realistic); nothing changes
+        assert gripper(c, M.GRIPPER_ACTION_RELEASE) == DENIED
+        assert load_values(c) == (pytest.approx(0.065, abs=1e-6), pytest.approx(0.02, abs=1e-6))
         att = c.wait(lambda m: m.get_type() == "ATTITUDE", 1.0, "ATTITUDE")
         assert all(math.isfinite(x) for x in (att.roll, att.pitch, att.yaw))
         assert c.latest["HEARTBEAT"].custom_mode == OFFBOARD and c.latest["HEARTBEAT"].base_mode & ARMED
@@ -448,11 +444,11 @@ def test_gripper_release_in_flight(plants):
         s.stop()
     stats = stop_plant(p)
     c.close()
-    assert stats["final"]["load_mass_kg"] == 0.0
-    assert stats["final"]["released_kg"] == pytest.approx(LOAD_KG, abs=1e-12)
+    assert stats["final"]["load_mass_kg"] == pytest.approx(0.065, abs=1e-6)
+    assert stats["final"]["released_kg"] == pytest.approx(0.02, abs=1e-6)
     texts = [e.partition(" ")[2] for e in stats["events"]]
-    assert "released 0.020 kg" in texts and "released 0.065 kg" in texts
-    assert "release denied: no load left" in texts
+    assert "released 0.020 kg" in texts
+    assert any(x.startswith("release denied: a full release") for x in texts), texts
 
 
 # --------------------------------------------------------------------------- 4. commands
