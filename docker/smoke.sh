@@ -14,6 +14,10 @@ if ! docker info >/dev/null 2>&1; then
   echo "smoke: no Docker engine answers: skipped" >&2
   exit 77
 fi
+command -v longline >/dev/null || {
+  echo "smoke: the host's longline command is not on PATH (run it from the venv: PATH=\$PWD/.venv/bin:\$PATH docker/smoke.sh)" >&2
+  exit 1
+}
 if docker compose version >/dev/null 2>&1; then compose_bin=(docker compose); else compose_bin=(docker-compose); fi
 project=${SMOKE_PROJECT:-longline-smoke}
 vehicle=smoke1

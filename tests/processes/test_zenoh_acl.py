@@ -368,8 +368,8 @@ def test_bad_credentials_and_router_configs_are_refused_before_anything_starts(t
     from typer.testing import CliRunner
 
     from longline.cli.app import app
-    from longline.base.zenoh_config import (CredentialsError, issue_credentials, parse_credentials, parse_dictionary,
-                                     router_setup)
+    from longline.base.zenoh_config import CredentialsError, issue_credentials, parse_credentials, parse_dictionary
+    from longline.tools.router import router_setup
 
     good = "operator:" + "p" * 20
     assert parse_credentials(f"\n{good}\n", "f").user == "operator"

@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -33,7 +34,10 @@ def test_compose_stack_smoke(tmp_path):
     if shutil.which("debootstrap") is None and subprocess.run(
             ["docker", "image", "inspect", "longline-base:bookworm"], capture_output=True).returncode != 0:
         pytest.skip("debootstrap is not installed (apt-get install debootstrap) and no base image is cached")
-    env = dict(os.environ, SMOKE_LOGS=str(tmp_path / "compose.log"), SMOKE_PROJECT="longline-pytest")
+    # smoke.sh runs the host's `longline` commands: the one installed beside this interpreter (the venv
+    # is not activated under CI, so it is not on PATH otherwise)
+    env = dict(os.environ, SMOKE_LOGS=str(tmp_path / "compose.log"), SMOKE_PROJECT="longline-pytest",
+               PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}")
     proc = subprocess.run(["bash", str(ROOT / "docker" / "smoke.sh")], cwd=ROOT, env=env,
                           capture_output=True, text=True, timeout=1200)
     print(proc.stdout[-4000:])
