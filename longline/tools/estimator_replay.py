@@ -9,6 +9,7 @@ and without latency compensation, and the compiled per-step cost.
 
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 from functools import cache
@@ -74,8 +75,21 @@ def step_cost_us(n: int = 20000) -> tuple[float, float]:
     return res[0], res[1]
 
 
-def main(argv: list[str]) -> None:
-    names = argv or ["paper-mass.yaml", "paper-mass-realistic.yaml"]
+def main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(
+        prog="python -m longline.tools.estimator_replay",
+        description=f"Fly example missions in the in-process simulator and replay their true quad state "
+                    f"through the cable estimator with {FIX_RATE_HZ:g} Hz load fixes, {FIX_LATENCY_S * 1000:g} ms "
+                    f"late, {FIX_STD_M * 100:g} cm noise (seed {SEED}); prints the errors and the compiled "
+                    f"per-step cost.")
+    ap.add_argument("missions", nargs="*", metavar="MISSION",
+                    help=f"example mission file names in {EXAMPLES} (default: paper-mass.yaml "
+                         f"paper-mass-realistic.yaml)")
+    args = ap.parse_args(argv)
+    names = args.missions or ["paper-mass.yaml", "paper-mass-realistic.yaml"]
+    unknown = [n for n in names if not (EXAMPLES / n).is_file()]
+    if unknown:
+        ap.error(f"no such example mission: {', '.join(unknown)} (in {EXAMPLES})")
     for name in names:
         for label, over in (("imu", {}), ("thrust", {"input_source": "thrust"}),
                             ("imu, no latency compensation", {"compensate_latency": False})):
@@ -87,7 +101,8 @@ def main(argv: list[str]) -> None:
                   f"healthy {100 * r['healthy_fraction']:.1f} % of {r['n_scored']} scored steps")
     a, b = step_cost_us()
     print(f"compiled step: {a:.2f} us (predict + output), {b:.2f} us with a 50 ms-late fix every 25 steps")
+    return 0
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    sys.exit(main(sys.argv[1:]))
