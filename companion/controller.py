@@ -22,7 +22,8 @@ from companion.robust_control import (RobustConst, RobustState, clamp_dt, dob_st
                                       tension_mass_rate)
 from companion.setpoint import desired_rotation, thrust
 from longline.base import vec as v
-from longline.base.filters import Deriv3, RotRate, deriv3_init, deriv3_step, rotrate_init, rotrate_step
+from longline.base.filters import (Deriv3, RotRate, deriv3_init, deriv3_step, lowpass_alpha, rotrate_init,
+                                   rotrate_step)
 from longline.base.jit import njit
 from longline.base.vec import Quat, Vec3
 
@@ -54,6 +55,8 @@ class Measurement(NamedTuple):
     v_q: Vec3  # quad velocity
     tension_n: float = math.nan  # measured cable tension [N]; NaN: not measured (the default
     # is for Python callers only: numba-compiled code must give every field)
+    a_l: Vec3 = (math.nan, math.nan, math.nan)  # load acceleration from a state estimator's model
+    # (eq 11, ``companion.cable_estimator``); NaN: measured directly, the law differentiates v_l
 
 
 class CompanionState(NamedTuple):
@@ -242,7 +245,7 @@ def companion_step(st, meas, dt, cc):
 def _virtual_load(meas, l):
     """After a full release the laws see a virtual load hanging ``l`` straight below the quad."""
     return Measurement((meas.p_q[0], meas.p_q[1], meas.p_q[2] - l), meas.v_q, (0.0, 0.0, 1.0),
-                       (0.0, 0.0, 0.0), meas.quat, meas.p_q, meas.v_q, 0.0)
+                       (0.0, 0.0, 0.0), meas.quat, meas.p_q, meas.v_q, 0.0, (math.nan, math.nan, math.nan))
 
 
 @njit
@@ -273,7 +276,7 @@ def robust_step(st, meas, dt_in, cc):
             off = cc.ground.setdown_offset_m
             h = cc.traj.t
             meas = Measurement((meas.p_q[0] + off * h[0], meas.p_q[1] + off * h[1], meas.p_l[2]), meas.v_l,
-                               meas.q, meas.w_c, meas.quat, meas.p_q, meas.v_q, meas.tension_n)
+                               meas.q, meas.w_c, meas.quat, meas.p_q, meas.v_q, meas.tension_n, meas.a_l)
         new, sp, dg = _ground_step(st, meas, dt, cc)
         rb2 = RobustState(rb.i_f, rb.d_hat, deriv3_init(meas.v_l), rb.m_peak, 0.0, rb.released, rb.t_rel + dt,
                           rb.off_p, rb.off_v, n_gaps, rb.n_limited)
@@ -289,7 +292,11 @@ def robust_step(st, meas, dt_in, cc):
         gnd = go.enter_setdown(st.gnd, meas.p_q, cc.ground)
         t_loc = 0.0
     acc_f = rb.acc if not gap else deriv3_init(meas.v_l)
-    acc_f = deriv3_step(acc_f, meas.v_l, dt, rc.accel_tau_s)
+    if math.isfinite(meas.a_l[0]):  # an estimator's model acceleration: its v_l jumps at each fix,
+        # a difference of it would feed the tension mass and the DOB spikes (docs/estimator.md)
+        acc_f = Deriv3(meas.v_l, v.axpy(lowpass_alpha(dt, rc.accel_tau_s), v.sub(meas.a_l, acc_f.d), acc_f.d))
+    else:
+        acc_f = deriv3_step(acc_f, meas.v_l, dt, rc.accel_tau_s)
     a_l_g = (acc_f.d[0], acc_f.d[1], acc_f.d[2] + lc.g)
     accel = deriv3_step(st.accel if not gap else deriv3_init(meas.v_l), meas.v_l, dt, cc.accel_tau_s)
     a = (accel.d[0], accel.d[1], accel.d[2] + lc.g)

@@ -111,7 +111,7 @@ def _part_function(paper_impl, real_impl, name: str):
 def measure(s, pc):
     """The in-process sensor: exact state (the paper's plant has no sensor model)."""
     return Measurement(s.p_l, s.v_l, s.q, s.w_c, s.quat, quad_position(s, pc), quad_velocity(s, pc),
-                       math.nan)  # no tension sensor on the paper plant
+                       math.nan, (math.nan, math.nan, math.nan))  # no tension sensor on the paper plant
 
 
 @njit
@@ -189,7 +189,7 @@ def _unpack(buf, i):
 @njit
 def _companion_view(rd):
     p_l, v_l, q, w_c, quat = measurement_of(rd)
-    return Measurement(p_l, v_l, q, w_c, quat, rd.p_q, rd.v_q, rd.tension_n)
+    return Measurement(p_l, v_l, q, w_c, quat, rd.p_q, rd.v_q, rd.tension_n, (math.nan, math.nan, math.nan))
 
 
 @njit
@@ -219,7 +219,6 @@ def _obs_step(plant, est, fixes, last_fix, rd, delay, k):
     old = _late_reading(plant, delay, k)
     t_q = max(k - plant.n_lat, 0) * lo.dt_s
     est = ce.est_predict(est, t_q, ce.QuadInput(old.p_q, old.v_q, old.quat, 0.0, old.acc_b, math.nan), lo.ec)
-    ten = math.nan
     newest = last_fix
     for i in range(nb):  # the arrived fixes not yet fused, oldest first (at most a few)
         j = -1
@@ -233,12 +232,10 @@ def _obs_step(plant, est, fixes, last_fix, rd, delay, k):
         newest = int(b[0])
         est = ce.est_update_load_fix(est, newest * lo.dt_s, ce.LoadFix((b[1], b[2], b[3]), (b[4], b[5], b[6]),
                                                                        lo.has_vel), lo.ec)
-    if newest >= 0:
-        for r in range(nb):
-            if int(fixes[r, 0]) == newest:
-                ten = fixes[r, 7]
     out = ce.est_output(est, t_q, lo.ec)
-    meas = Measurement(out.p_l, out.v_l, out.q, out.w_c, old.quat, old.p_q, old.v_q, ten)
+    # the tension is the hook's load cell, read with the quad's state (its rate and latency), not
+    # with the fixes: a fix's tension is 50-150 ms old beside the filter's acceleration of now
+    meas = Measurement(out.p_l, out.v_l, out.q, out.w_c, old.quat, old.p_q, old.v_q, old.tension_n, out.a_l)
     return est, newest, meas
 
 
@@ -267,7 +264,7 @@ def _real_sensors_init(plant, s, m_l):
         est = ce.est_update_load_fix(est, 0.0, ce.LoadFix(rd.p_l, rd.v_l, lo.has_vel), lo.ec)
         last_fix = 0
         out = ce.est_output(est, 0.0, lo.ec)
-        meas = Measurement(out.p_l, out.v_l, out.q, out.w_c, rd.quat, rd.p_q, rd.v_q, rd.tension_n)
+        meas = Measurement(out.p_l, out.v_l, out.q, out.w_c, rd.quat, rd.p_q, rd.v_q, rd.tension_n, out.a_l)
     return rng, delay, rd, exact, est, fixes, last_fix, meas
 
 

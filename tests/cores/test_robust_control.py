@@ -100,13 +100,17 @@ def test_light_loads_stay_stable(mass, events):
     assert s["landing_error_m"] < 0.05
 
 
-@pytest.mark.xfail(reason="regressed late in session 3: on the paper plant (no tension) a 0.02 kg load's "
-                          "estimate dips under release_mass and the full-release detector switches to the "
-                          "quad-only loop (issue 12, open)", strict=False)
+@pytest.mark.xfail(reason="issue 12, open: on the paper plant (no tension) a 0.02 kg load's estimate stays near "
+                          "0.01 kg and the robust loop diverges at ~5 s (m-hat hits its 1 kg bound); today the "
+                          "full-release detector (m-hat under release_mass, no tension) takes that for a "
+                          "release and the quad-only loop lands, which masks it (session 4)", strict=False)
 def test_light_loads_on_the_paper_plant_stay_stable():
-    _, s = _fly(_mission("paper-mass.yaml", companion__controller="robust", vehicle__load_mass_kg=0.02,
+    """No tension on the paper plant, and no full release allowed there: a light load flies to the
+    end under the robust law, and nothing takes its estimate's transient for a release."""
+    r, s = _fly(_mission("paper-mass.yaml", companion__controller="robust", vehicle__load_mass_kg=0.02,
                          events=[]))
-    assert s["status"] == "completed" and s["stable"] and s["max_psi_q"] < 0.01
+    assert s["status"] == "completed" and s["stable"] and s["max_psi_q"] < 0.01, s
+    assert s["full_release"] is None and np.all(r.log[:, COL["mass_est_kg"]][-100:] > 0.01)
 
 
 def test_wind_5_m_s_with_gusts_lands():
@@ -155,6 +159,31 @@ def test_long_gap_does_not_blow_up():
         assert 0.0 <= sp.thrust_n <= cc.thrust_max_n
         assert math.isfinite(st.m_hat)
     assert st.rb.n_gaps == n0 + 2
+
+
+def test_an_estimators_load_acceleration_is_used_not_its_jumps_differentiated():
+    """A state estimator's v_l jumps at each fix: given its model acceleration (``Measurement.a_l``,
+    eq 11) the tension-mass/DOB acceleration follows that, not the difference of the jump."""
+    m = _mission("paper-mass.yaml", companion__controller="robust")
+    cc = companion_const(m)
+    z = (0.0, 0.0, 0.0)
+    l = m.vehicle.cable_length_m
+
+    def meas(vz, a_l):
+        return Measurement((0.0, 0.0, 1.0), (0.3, 0.0, vz), (0.0, 0.0, 1.0), z, (1.0, 0.0, 0.0, 0.0),
+                           (0.0, 0.0, 1.0 + l), (0.3, 0.0, vz), 0.085 * 9.81, a_l)
+
+    nan3 = (math.nan, math.nan, math.nan)
+    jumps = {}
+    for name, a_l in (("differentiated", nan3), ("estimator", z)):
+        st = companion_init(meas(0.0, a_l), 0.085, cc)
+        assert not cc.ground.enabled and st.auto.loc == 1
+        for _ in range(5):
+            st, _sp, _dg = companion_step(st, meas(0.0, a_l), 0.004, cc)
+        st, _sp, _dg = companion_step(st, meas(0.05, a_l), 0.004, cc)  # a fix's 5 cm/s correction
+        jumps[name] = abs(st.rb.acc.d[2])
+    assert jumps["differentiated"] > 1.0  # 0.05 / 0.004 through the 30 ms filter: ~1.6 m/s^2
+    assert jumps["estimator"] < 1e-9
 
 
 def test_a_near_empty_load_is_refused_not_flown():

@@ -104,12 +104,6 @@ def test_bad_link_and_fix_parameters_are_refused():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason=(
-    "issue 12, open: with 10 Hz fixes through the EKF the lift-off bounces and the load falls back "
-    "(max load error 1.49 m, status completed but not stable); the same with exact fixes. Off the "
-    "tension-based mass estimate and the disturbance observer it flies (0.21 m) but the mass is "
-    "97 % off; slower tension/acceleration filters (1 s / 0.1 s) fly the fixes alone (0.21 m, mass "
-    "12 % off) but not with the lossy link. docs/estimator.md, 'Closed loop'"))
 def test_degraded_observations_and_lossy_link_fly_the_paper_mass_mission():
     """10 Hz, 2 cm, 50 ms-late load fixes through the EKF, and a 50 ms / 5 % lossy setpoint link:
     robust completes and lands; the companion's load state is the EKF's (not the truth)."""
@@ -121,6 +115,7 @@ def test_degraded_observations_and_lossy_link_fly_the_paper_mass_mission():
     s = summarize(r)
     assert s["status"] == "completed" and s["stable"], s
     assert s["landing_error_m"] < 0.10 and s["rotors_within_limits"]
+    assert s["max_load_pos_err_m"] < 0.3, s["max_load_pos_err_m"]  # 0.15 m; the lift-off bounce was 1.5 m
     assert abs(s["mass_final_estimate_kg"] - 0.065) < 0.1 * 0.065
 
 
