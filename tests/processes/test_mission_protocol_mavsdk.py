@@ -237,7 +237,6 @@ def test_fuzzed_protocol_sequences_never_crash_the_plant_or_half_store(plant):
 
 
 # --------------------------------------------------------------------------- MAVSDK side
-@pytest.mark.xfail(reason="MAVSDK mission_raw against the plant process: first refused as INT_MESSAGES_NOT_SUPPORTED (the plant now advertises MISSION_INT/FENCE/RALLY), then the transfer still fails; the pymavlink path passes (issue 14, open)", strict=False)
 def test_mavsdk_mission_raw_upload_download_identical_and_refusals(plant):
     from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
     from mavsdk.asyncio.plugins.mission_raw import MissionItem, MissionRawAsync, MissionRawError
@@ -324,9 +323,7 @@ def pymavlink_upload_all(port: int) -> None:
 
 
 @pytest.mark.parametrize("client", [
-    pytest.param("mavsdk", marks=pytest.mark.xfail(reason="MAVSDK mission_raw upload to the plant process still "
-                                                         "fails (see the test above; issue 14, open)", strict=False)),
-    "pymavlink"])
+    "mavsdk", "pymavlink"])
 def test_delivery_plan_on_the_autopilot_is_downloaded_and_flown(rig, client):
     """The delivery plan goes to the plant (MAVLink); ``start`` on Zenoh with no longline mission:
     the companion downloads it, flies waypoint → payload place → return to the rally point, and
