@@ -89,7 +89,8 @@ def sweep(name: Annotated[SweepName, typer.Argument(help="paper-mass, paper-velo
     """Run a sweep: one mission flown over a grid of parameter values, on a local process pool or
     a Dask cluster. Exit 0 ok, 1 a run failed (or, for the paper's sweeps, was not stable),
     2 bad input, 3 the Dask scheduler is not reachable."""
-    from longline.tools.sweep import SWEEPS, SchedulerUnreachable, SweepError
+    from longline.tools.sweep import SWEEPS
+    from longline.tools.sweep_backends import SchedulerUnreachable, SweepError
     from longline.tools.sweeps import run_sweep
 
     if jobs is not None and dask is not None:

@@ -10,7 +10,7 @@ envelope), the load landed within ``SUCCESS_WIND_M`` of the landing point (``SUC
 without wind), no body went below the ground and every rotor stayed within its limits.
 
 Pure parts: :func:`points`, :func:`mission_of`, :func:`success`, :func:`verdicts`; the flying is
-``longline.tools.sweep``'s (local pool or Dask, :func:`longline.tools.sweep.fly_one`); the
+``longline.tools.sweep``'s (local pool or Dask, :func:`longline.tools.sweep_backends.fly_one`); the
 output is ``sweep.json`` (its ``runs`` carry every dimension and ``controller``), a heat map per
 controller (``heatmap-paper.png``, ``heatmap-robust.png``) and a one-line verdict per controller.
 docs/robust-control.md ("Sweep"), docs/sim.md.
@@ -247,6 +247,7 @@ def run(out: Path, jobs: int | None = None, progress: bool = True, dask: str | N
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from longline.tools import sweep as S
+    from longline.tools import sweep_backends as B
 
     sd = S.SWEEPS["robustness"]
     if grid not in ("default", "full"):
@@ -254,7 +255,7 @@ def run(out: Path, jobs: int | None = None, progress: bool = True, dask: str | N
     base = S.base_mission(sd, mission)
     runs = plan_runs(base, grid)
     flown = [m for _, _, m, _ in runs if m is not None]
-    client = S.connect(dask, dask_timeout_s) if dask is not None else None
+    client = B.connect(dask, dask_timeout_s) if dask is not None else None
     results: dict[str, Any] = {}
     try:
         jobs = sum(client.nthreads().values()) if client is not None else (jobs or os.cpu_count() or 1)
@@ -265,7 +266,7 @@ def run(out: Path, jobs: int | None = None, progress: bool = True, dask: str | N
             task = bar.add_task("robustness", total=len(flown))
 
             def on_done(name: str, res: Any) -> None:
-                if isinstance(res, S.RunOutput):
+                if isinstance(res, B.RunOutput):
                     d = out / name
                     d.mkdir(parents=True, exist_ok=True)
                     for fname, data in res.files.items():
@@ -276,9 +277,9 @@ def run(out: Path, jobs: int | None = None, progress: bool = True, dask: str | N
 
             if flown:
                 if client is not None:
-                    S.execute_dask(client, flown, False, on_done)
+                    B.execute_dask(client, flown, False, on_done)
                 else:
-                    S.execute_local(flown, False, jobs, on_done)
+                    B.execute_local(flown, False, jobs, on_done)
         wall = time.perf_counter() - t0
     finally:
         if client is not None:
@@ -288,7 +289,7 @@ def run(out: Path, jobs: int | None = None, progress: bool = True, dask: str | N
         name = run_name(p, c)
         row: dict[str, Any] = {"run": name, "point": p.index, "seed": p.seed, "controller": c, **p.values}
         res = results.get(name)
-        if isinstance(res, S.RunOutput):
+        if isinstance(res, B.RunOutput):
             s = res.summary
             row.update({k: S._finite(s.get(k)) for k in S.ROW_KEYS})
             for k in ("min_body_z_m", "rotors_within_limits", "mass_final_estimate_kg", "max_rotor_thrust_n"):

@@ -10,10 +10,11 @@ from typing import Any
 
 from longline.tools import robustness
 from longline.tools import sweep as S
+from longline.tools.sweep_backends import DASK_TIMEOUT_S, check_address
 
 
 def run_sweep(name: str | S.SweepDef, out: Path, jobs: int | None = None, progress: bool = True,
-              dask: str | None = None, dask_timeout_s: float = S.DASK_TIMEOUT_S,
+              dask: str | None = None, dask_timeout_s: float = DASK_TIMEOUT_S,
               mission: Path | None = None, grid: str | None = None) -> dict[str, Any]:
     """Run sweep ``name`` into ``out``; returns the ``sweep.json`` content (``SweepError`` /
     ``SchedulerUnreachable`` before anything is written)."""
@@ -23,5 +24,5 @@ def run_sweep(name: str | S.SweepDef, out: Path, jobs: int | None = None, progre
     if jobs is not None and jobs < 1:
         raise S.SweepError(f"jobs must be at least 1, got {jobs}")
     if dask is not None:
-        dask = S.check_address(dask)
+        dask = check_address(dask)
     return robustness.run(out, jobs, progress, dask, dask_timeout_s, mission, grid or "default")

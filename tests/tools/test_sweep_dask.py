@@ -22,6 +22,7 @@ distributed = pytest.importorskip("distributed")
 from typer.testing import CliRunner  # noqa: E402
 
 from longline.tools import sweep as S  # noqa: E402
+from longline.tools import sweep_backends as B  # noqa: E402
 from longline.cli.app import app  # noqa: E402
 from mission.examples import EXAMPLES  # noqa: E402
 from mission.schema import load_mission  # noqa: E402
@@ -146,7 +147,7 @@ def test_worker_exception_is_reported_with_the_run_name(cluster):
     bad = m.model_copy(update={"name": "broken-run", "sim": m.sim.model_copy(update={"physics_rate_hz": 0.0})})
     got: dict = {}
     with distributed.Client(cluster.scheduler_address, set_as_default=False) as client:
-        S.execute_dask(client, [bad], False, got.__setitem__)
+        B.execute_dask(client, [bad], False, got.__setitem__)
     assert list(got) == ["broken-run"]
     assert isinstance(got["broken-run"], ZeroDivisionError)
     row = S._row(S.SWEEPS["paper-fast"], S.Point("broken-run", (3.5,), bad), got["broken-run"])
