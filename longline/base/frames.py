@@ -18,9 +18,6 @@ import math
 
 from longline.base.vec import Quat, Vec3
 
-EARTH_RADIUS_M = 6_378_137.0
-
-
 def ned_from_world(v: Vec3) -> Vec3:
     """Position, velocity or acceleration: core world (z up) → NED. Its own inverse."""
     return (v[0], -v[1], -v[2])
@@ -62,15 +59,3 @@ def quat_from_euler(roll: float, pitch: float, yaw: float) -> Quat:
             cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
 
 
-def geodetic_from_ned(p_ned: Vec3, lat0_deg: float, lon0_deg: float, alt0_m: float) -> tuple[float, float, float]:
-    """``(lat_deg, lon_deg, alt_m)`` of a local NED point about the origin."""
-    lat = lat0_deg + math.degrees(p_ned[0] / EARTH_RADIUS_M)
-    lon = lon0_deg + math.degrees(p_ned[1] / (EARTH_RADIUS_M * math.cos(math.radians(lat0_deg))))
-    return lat, lon, alt0_m - p_ned[2]
-
-
-def ned_from_geodetic(lat_deg: float, lon_deg: float, alt_m: float, lat0_deg: float, lon0_deg: float,
-                      alt0_m: float) -> Vec3:
-    n = math.radians(lat_deg - lat0_deg) * EARTH_RADIUS_M
-    e = math.radians(lon_deg - lon0_deg) * EARTH_RADIUS_M * math.cos(math.radians(lat0_deg))
-    return (n, e, alt0_m - alt_m)

@@ -10,9 +10,11 @@ import os
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+from functools import cache  # noqa: E402
 from typing import Any  # noqa: E402
 
 from longline.base import frames  # noqa: E402
+from longline.base.geodetic import GeoOrigin, ned_to_geodetic  # noqa: E402
 from longline.base.mavwire import WireCodec  # noqa: E402
 from sitl_plant import autopilot as ap  # noqa: E402
 from sitl_plant.params import PlantConfig  # noqa: E402
@@ -58,6 +60,11 @@ SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR
            | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | mavlink.MAV_SYS_STATUS_PREARM_CHECK)
 
 
+
+@cache
+def _origin(lat_deg: float, lon_deg: float, alt_m: float) -> GeoOrigin:
+    return GeoOrigin(lat_deg, lon_deg, alt_m)
+
 def make(mid: int, st: ap.VehicleState, rd: SensorReading, cfg: PlantConfig,
          start_unix_us: int) -> tuple[int, Any] | None:
     """``(component, message)`` of stream ``mid`` for vehicle state ``st`` reported as ``rd``;
@@ -87,7 +94,8 @@ def make(mid: int, st: ap.VehicleState, rd: SensorReading, cfg: PlantConfig,
     if mid == M.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
         return AUTOPILOT_COMP, M.MAVLink_local_position_ned_message(t_ms, *pq, *vq)
     if mid == M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
-        lat, lon, alt = frames.geodetic_from_ned(pq, cfg.origin_lat_deg, cfg.origin_lon_deg, cfg.origin_alt_m)
+        # the one local-plane conversion (ArduPilot's Location formulas), as the companion reads it back
+        lat, lon, alt = ned_to_geodetic(_origin(cfg.origin_lat_deg, cfg.origin_lon_deg, cfg.origin_alt_m), *pq)
         yaw = frames.euler_from_quat(quat_ned)[2]
         hdg = int(round(math.degrees(yaw) % 360.0 * 100)) % 36000
         return AUTOPILOT_COMP, M.MAVLink_global_position_int_message(

@@ -50,8 +50,7 @@ def test_level_body_facing_forward_is_level_facing_north():
     assert math.isclose(frames.euler_from_quat(frames.quat_ned_frd_from_world_flu(q))[2], -math.pi / 2)
 
 
-@given(st.floats(-5e3, 5e3), st.floats(-5e3, 5e3), st.floats(-100, 100))
-def test_geodetic_round_trip(n, e, d):
-    lat, lon, alt = frames.geodetic_from_ned((n, e, d), 47.397742, 8.545594, 488.0)
-    back = frames.ned_from_geodetic(lat, lon, alt, 47.397742, 8.545594, 488.0)
-    np.testing.assert_allclose(back, (n, e, d), atol=1e-6)
+def test_one_geodetic_conversion():
+    """Latitude/longitude live in ``longline.base.geodetic`` alone (its round trips:
+    tests/foundation/test_geodetic.py); the frames module converts frames, not projections."""
+    assert not hasattr(frames, "geodetic_from_ned") and not hasattr(frames, "EARTH_RADIUS_M")
