@@ -90,13 +90,18 @@ def point_segment_distance(p: XY, a: XY, b: XY) -> float:
     return math.hypot(p[0] - a[0] - t * dx, p[1] - a[1] - t * dy)
 
 
+#: closer than this is touching [m] (1 nm, far below any position's resolution): an exact zero
+#: fails on rounding where a path runs through a vertex (a diagonal through a box's corners)
+TOUCH_M = 1e-9
+
+
 def segments_intersect(a: XY, b: XY, c: XY, d: XY) -> bool:
-    """Closed segments ab and cd share a point (touching counts)."""
+    """Closed segments ab and cd share a point (touching counts, within ``TOUCH_M``)."""
     d1, d2, d3, d4 = _cross(c, d, a), _cross(c, d, b), _cross(a, b, c), _cross(a, b, d)
     if ((d1 > 0 > d2) or (d1 < 0 < d2)) and ((d3 > 0 > d4) or (d3 < 0 < d4)):
         return True
-    return (point_segment_distance(a, c, d) == 0.0 or point_segment_distance(b, c, d) == 0.0
-            or point_segment_distance(c, a, b) == 0.0 or point_segment_distance(d, a, b) == 0.0)
+    return (point_segment_distance(a, c, d) <= TOUCH_M or point_segment_distance(b, c, d) <= TOUCH_M
+            or point_segment_distance(c, a, b) <= TOUCH_M or point_segment_distance(d, a, b) <= TOUCH_M)
 
 
 def segment_segment_distance(a: XY, b: XY, c: XY, d: XY) -> float:
@@ -111,8 +116,8 @@ def _edges(v: Sequence[XY]):
 
 
 def point_in_polygon(p: XY, vertices: Sequence[XY]) -> bool:
-    """Even-odd rule; a point on an edge is inside."""
-    if any(point_segment_distance(p, a, b) == 0.0 for a, b in _edges(vertices)):
+    """Even-odd rule; a point on an edge (within ``TOUCH_M``) is inside."""
+    if any(point_segment_distance(p, a, b) <= TOUCH_M for a, b in _edges(vertices)):
         return True
     inside = False
     for a, b in _edges(vertices):
@@ -179,7 +184,7 @@ def _segment_in_zone(z: LocalPolygon | LocalCircle, a: XY, b: XY, margin_m: floa
     # a non-convex polygon: the segment must not cross an edge, nor come closer than the margin
     for c, d in _edges(z.vertices_m):
         dist = segment_segment_distance(a, b, c, d)
-        if dist < margin_m or (dist == 0.0 and not _touches_only(a, b, c, d, z)):
+        if dist < margin_m or (dist <= TOUCH_M and not _touches_only(a, b, c, d, z)):
             return False
     return True
 

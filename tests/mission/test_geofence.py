@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from mission import geofence as gf
@@ -52,6 +52,7 @@ _C = st.floats(-20, 20).map(lambda v: round(v, 4))  # coordinates at 0.1 mm: no 
 
 
 @given(_C, _C, _C, _C)
+@example(20.0, 20.0, -3.9297, -3.9297)  # the diagonal through two corners (found by hypothesis)
 def test_a_segment_with_an_endpoint_inside_an_exclusion_crosses_it(x1, y1, x2, y2):
     box = gf.LocalPolygon(((0, 0), (10, 0), (10, 10), (0, 10)), False)
     f = gf.LocalFence((box,))
