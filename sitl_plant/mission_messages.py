@@ -162,6 +162,8 @@ _INCOMING: dict[str, type] = {
     "MISSION_REQUEST_LIST": MissionRequestList, "MISSION_REQUEST_INT": MissionRequestInt,
     "MISSION_REQUEST": MissionRequestInt, "MISSION_ACK": MissionAckIn, "MISSION_CLEAR_ALL": MissionClearAll,
     "MISSION_SET_CURRENT": MissionSetCurrent}
+#: the names of the messages :func:`incoming` takes
+INCOMING_NAMES = frozenset(_INCOMING)
 _GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
 _LOCAL_FRAMES = frozenset({1, 4, 7, 8, 9, 20, 21})
 

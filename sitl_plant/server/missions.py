@@ -26,9 +26,10 @@ from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 from mission import items as mi  # noqa: E402
 from sitl_plant import mission_store as ms  # noqa: E402
+from sitl_plant.mission_messages import INCOMING_NAMES  # noqa: E402
 
 CURRENT_PERIOD_S = 1.0  # MISSION_CURRENT broadcast period (PX4 streams it at 1 Hz or faster)
-NAMES = frozenset(ms._INCOMING)  # the mission messages this adapter takes
+NAMES = INCOMING_NAMES  # the mission messages this adapter takes
 
 Send = Callable[[Any, Any], None]  # (pymavlink message, destination or None: every peer)
 
