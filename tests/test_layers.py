@@ -154,3 +154,17 @@ def test_the_companion_process_never_loads_the_simulator(entry):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "", f"importing {entry} loads: {out.stdout.strip()}"
+
+
+def test_every_module_imports():
+    """Each module imports (in a fresh interpreter): an attribute a split left behind (a module
+    asking another for a name it no longer defines) fails here, not first in a process or image."""
+    names = sorted(m for m in map(module_name, sources()) if not m.endswith("__main__"))
+    code = ("import importlib, sys, traceback\nbad = []\n"
+            f"for name in {names!r}:\n"
+            "    try:\n        importlib.import_module(name)\n"
+            "    except Exception:\n        bad.append(name + ': ' + traceback.format_exc(limit=2).strip().splitlines()[-1])\n"
+            "print('\\n'.join(bad))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert out.stdout.strip() == "", f"modules that do not import:\n{out.stdout}"
