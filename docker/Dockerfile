@@ -4,13 +4,18 @@
 # Without one (this repo's test path): docker/build-base.sh makes longline-base:bookworm from
 # Debian's packages and the build uses BASE=longline-base:bookworm.
 # Either way longline and its dependencies are installed from wheels built on the host into
-# docker/wheels (docker/build-wheels.sh), with no network inside the build.
+# docker/wheels/{deps,app} (docker/build-wheels.sh), with no network inside the build.
 ARG BASE=python:3.11-slim
 FROM ${BASE}
-COPY docker/wheels /tmp/wheels
+# the dependencies first: their layer is cached while their wheels are the same
+COPY docker/wheels/deps /tmp/deps
 RUN python3 -m venv /opt/longline \
- && /opt/longline/bin/pip install --no-cache-dir --no-index --find-links /tmp/wheels longline \
- && rm -rf /tmp/wheels
+ && /opt/longline/bin/pip install --no-cache-dir --no-index /tmp/deps/*.whl \
+ && rm -rf /tmp/deps
+COPY docker/wheels/app /tmp/app
+RUN /opt/longline/bin/pip install --no-cache-dir --no-index --no-deps /tmp/app/*.whl \
+ && /opt/longline/bin/pip check \
+ && rm -rf /tmp/app
 ENV PATH=/opt/longline/bin:$PATH \
     MPLBACKEND=Agg \
     NUMBA_CACHE_DIR=/opt/longline/numba-cache \

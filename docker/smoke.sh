@@ -126,6 +126,10 @@ print(f"ardupilot summary ok: payload {ap.get('final_payload_error_m'):.3f} m fr
 PY
   say "ardupilot profile flew the slung-payload mission in $(( $(date +%s) - t3 )) s"
 else
-  say "ardupilot profile skipped: no arducopter in $ARDUPILOT_DIR"
+  if [ "${SMOKE_SKIP_ARDUPILOT:-0}" = 1 ]; then
+    say "ardupilot profile skipped: SMOKE_SKIP_ARDUPILOT=1"
+  else
+    say "ardupilot profile skipped: no arducopter in $ARDUPILOT_DIR"
+  fi
 fi
 say "PASS"
