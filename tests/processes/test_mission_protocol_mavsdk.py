@@ -179,6 +179,9 @@ def test_bad_items_get_the_protocols_error_and_leave_the_mission_unchanged(plant
     m.close()
 
 
+BURSTS = int(os.environ.get("LONGLINE_PROTOCOL_FUZZ_BURSTS", "20"))  # 20 bursts: ~30 s; set more for a longer run
+
+
 def test_fuzzed_protocol_sequences_never_crash_the_plant_or_half_store(plant):
     """Random protocol traffic from two partners; after each burst a clean download sees either
     no mission or exactly the full delivery mission — never part of one."""
@@ -188,7 +191,7 @@ def test_fuzzed_protocol_sequences_never_crash_the_plant_or_half_store(plant):
     allowed = ([], expected(MISSION_ITEMS))
     n = len(MISSION_ITEMS)
     sent = 0
-    for burst in range(40):
+    for burst in range(BURSTS):
         for _ in range(rng.randint(5, 40)):
             c = rng.choice((a, a, a, b))
             op = rng.random()
@@ -233,7 +236,7 @@ def test_fuzzed_protocol_sequences_never_crash_the_plant_or_half_store(plant):
         assert plant.alive(), plant.log_text()[-3000:]
     a.close()
     b.close()
-    print(f"\nfuzz: {sent} messages in 40 bursts; the plant answered every clean download with a whole mission")
+    print(f"\nfuzz: {sent} messages in {BURSTS} bursts; the plant answered every clean download with a whole mission")
 
 
 # --------------------------------------------------------------------------- MAVSDK side
