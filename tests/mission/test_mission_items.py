@@ -86,7 +86,7 @@ def test_global_route_of_the_examples():
     assert d.rally_m and abs(d.rally_m[0][1] + 3.0) < 0.02  # 3 m east = y -3 (west positive)
     t = plan_route(read_plan(EX + "two-stop-drops.plan"))
     assert [leg.kind for leg in t.legs] == ["waypoint", "waypoint", "land"]
-    assert [a.amount_kg for _, a in t.releases()] == [0.02, 0.03]
+    assert [a.amount_kg for _, a in t.releases()] == [0.015, 0.015]  # 0.085 kg -> 0.055 kg: above the paper floor
     assert abs(t.legs[1].target_m[1] - 5.0) < 0.02 and t.legs[2].target_m[2] == 0.0
     assert all(leg.speed_m_s == 0.5 for leg in t.legs)
 

@@ -48,6 +48,17 @@ def test_examples_are_accepted_and_fence_clear(path):
     assert q.fence_from_items(fi) == plan.fence._replace(breach_return=None)
 
 
+@pytest.mark.parametrize("path", PLANS)
+def test_examples_validate_as_shipped(path):
+    """``longline validate FILE.plan``'s mission: a shipped plan is flyable as it stands (the
+    two-stop plan's drops once left 0.035 kg, under the paper controller's floor)."""
+    from mission.plan_mission import load_plan_data
+    from mission.schema import parse_mission
+
+    m = parse_mission(load_plan_data(path), path)
+    assert m.route is not None and m.route.waypoints
+
+
 def _base():
     return json.loads(open(PLANS[0], encoding="utf-8").read())
 
