@@ -179,6 +179,22 @@ def _ground_step(st, meas, dt, cc):
 
 
 @njit
+def _advance(st, meas, dt_auto, dt, s_m, h_m, cc):
+    """The automaton advanced by ``dt_auto`` (the mission clock) at the measured path
+    coordinates, the time in its location (``dt``), and the jump from 8 FA-HLZ to 12 SL (set-down)
+    once the load has rested there ``settle_time_s``: ``(auto, t_loc, gnd)``. Both laws use it."""
+    auto = am.step(st.auto, dt_auto, s_m, h_m, cc.traj)
+    t_loc = st.t_loc + dt if auto.loc == st.auto.loc else 0.0
+    gnd = st.gnd
+    if (cc.ground.enabled and auto.loc == am.FA_HLZ and t_loc >= cc.ground.settle_time_s
+            and h_m <= cc.traj.touchdown_height_m):
+        auto = AutomatonState(go.SL, auto.s, 0.0, 0.0, auto.h, 0.0, auto.leg, 0.0)
+        gnd = go.enter_setdown(st.gnd, meas.p_q, cc.ground)
+        t_loc = 0.0
+    return auto, t_loc, gnd
+
+
+@njit
 def companion_step(st, meas, dt, cc):
     """Advance the companion by ``dt`` [s] with a new measurement.
 
@@ -196,14 +212,7 @@ def companion_step(st, meas, dt, cc):
     if cc.ground.enabled and _ground_loc(st.auto.loc):
         return _ground_step(st, meas, dt, cc)
     s_m, h_m = _along_track(meas.p_l, cc.traj)
-    auto = am.step(st.auto, dt, s_m, h_m, cc.traj)
-    t_loc = st.t_loc + dt if auto.loc == st.auto.loc else 0.0
-    gnd = st.gnd
-    if (cc.ground.enabled and auto.loc == am.FA_HLZ and t_loc >= cc.ground.settle_time_s
-            and h_m <= cc.traj.touchdown_height_m):
-        auto = AutomatonState(go.SL, auto.s, 0.0, 0.0, auto.h, 0.0, auto.leg, 0.0)
-        gnd = go.enter_setdown(st.gnd, meas.p_q, cc.ground)
-        t_loc = 0.0
+    auto, t_loc, gnd = _advance(st, meas, dt, dt, s_m, h_m, cc)
     accel = deriv3_step(st.accel, meas.v_l, dt, cc.accel_tau_s)
     a = (accel.d[0], accel.d[1], accel.d[2] + cc.load.g)  # measured p̈_l + g e3
     blend = st.blend
@@ -283,14 +292,7 @@ def robust_step(st, meas, dt_in, cc):
         return _with_rb(new, rb2), sp, dg
     s_m, h_m = _along_track(meas.p_l, cc.traj)
     dt_auto = min(dt_in, 1.0) if dt_in > 1e-6 else 1e-6  # the mission clock (NaN: a tick)
-    auto = am.step(st.auto, dt_auto, s_m, h_m, cc.traj)
-    t_loc = st.t_loc + dt if auto.loc == st.auto.loc else 0.0
-    gnd = st.gnd
-    if (cc.ground.enabled and auto.loc == am.FA_HLZ and t_loc >= cc.ground.settle_time_s
-            and h_m <= cc.traj.touchdown_height_m):
-        auto = AutomatonState(go.SL, auto.s, 0.0, 0.0, auto.h, 0.0, auto.leg, 0.0)
-        gnd = go.enter_setdown(st.gnd, meas.p_q, cc.ground)
-        t_loc = 0.0
+    auto, t_loc, gnd = _advance(st, meas, dt_auto, dt, s_m, h_m, cc)
     acc_f = rb.acc if not gap else deriv3_init(meas.v_l)
     if math.isfinite(meas.a_l[0]):  # an estimator's model acceleration: its v_l jumps at each fix,
         # a difference of it would feed the tension mass and the DOB spikes (docs/estimator.md)

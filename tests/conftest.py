@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import Any, Callable, Iterator
 
 import pytest
 
@@ -21,6 +21,24 @@ from longline.tools import harness  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "mission" / "examples"
+
+
+def _stopped_at_the_end(start: Callable[..., Any]) -> Iterator[Callable[..., Any]]:
+    """A fixture's body: yields ``start`` wrapped so that every process it starts is stopped
+    (last first) when the test ends."""
+    started: list[Any] = []
+
+    def tracked(*args: Any, **kw: Any) -> Any:
+        p = start(*args, **kw)
+        started.append(p)
+        return p
+
+    try:
+        yield tracked
+    finally:
+        for p in reversed(started):
+            p.stop()
+
 
 @pytest.fixture
 def vehicle(request: pytest.FixtureRequest) -> str:
@@ -52,56 +70,32 @@ def rig(tmp_path: Path, vehicle: str) -> Iterator[harness.Rig]:
 def plant_process(tmp_path: Path) -> Iterator[Callable[..., harness.PlantProcess]]:
     """``start(clock="realtime", extra=(), port=None)``: a ``longline plant`` child in
     ``tmp_path``; every one started is stopped at the end."""
-    started: list[harness.PlantProcess] = []
-
     def start(clock: str = "realtime", extra: tuple[str, ...] | list[str] = (), port: int | None = None,
               **kw) -> harness.PlantProcess:
-        p = harness.PlantProcess(tmp_path, clock, extra, port=port, **kw)
-        started.append(p)
-        return p
+        return harness.PlantProcess(tmp_path, clock, extra, port=port, **kw)
 
-    try:
-        yield start
-    finally:
-        for p in reversed(started):
-            p.stop()
+    yield from _stopped_at_the_end(start)
 
 
 @pytest.fixture
 def companion_process(tmp_path: Path, vehicle: str) -> Iterator[Callable[..., harness.Proc]]:
     """``start(port, *args, name="companion")``: a ``longline companion`` child on the plant's
     link ``udpout://127.0.0.1:PORT`` as this test's vehicle; all stopped at the end."""
-    started: list[harness.Proc] = []
-
     def start(port: int, *args: str, name: str = "companion") -> harness.Proc:
-        p = harness.Proc.longline(name, ["companion", "--mavlink", f"udpout://127.0.0.1:{port}",
-                                         "--vehicle", vehicle, *args], tmp_path / f"{name}-{vehicle}.log")
-        started.append(p)
-        return p
+        return harness.Proc.longline(name, ["companion", "--mavlink", f"udpout://127.0.0.1:{port}",
+                                            "--vehicle", vehicle, *args], tmp_path / f"{name}-{vehicle}.log")
 
-    try:
-        yield start
-    finally:
-        for p in reversed(started):
-            p.stop()
+    yield from _stopped_at_the_end(start)
 
 
 @pytest.fixture
 def router_process(tmp_path: Path) -> Iterator[Callable[..., harness.Proc]]:
     """``start(endpoint=None, config=None)``: a ``longline router`` child that is listening
     (``.endpoint``); all stopped at the end."""
-    started: list[harness.Proc] = []
-
     def start(endpoint: str | None = None, config: Path | None = None, **kw) -> harness.Proc:
-        r = harness.start_router(tmp_path, endpoint, config, **kw)
-        started.append(r)
-        return r
+        return harness.start_router(tmp_path, endpoint, config, **kw)
 
-    try:
-        yield start
-    finally:
-        for r in reversed(started):
-            r.stop()
+    yield from _stopped_at_the_end(start)
 
 
 @pytest.fixture
