@@ -133,6 +133,33 @@ def _item(fields: dict):
     return MissionItem(**{k: fields[k] for k in MissionItem._fields if k in fields})
 
 
+def mission_from_items(got: dict, origin: tuple, base: Any, p_l: tuple | None) -> tuple[Mission, Any]:
+    """The downloaded items (``got``: mission type → MISSION_ITEM_INT field dicts) as a longline
+    mission and its route, about the autopilot's home ``origin`` (lat, lon, alt AMSL), the load
+    at ``p_l`` (None: unknown). Raises only ``MissionError`` (a refusal that names the problem)."""
+    from longline.base.frames import world_from_ned
+    from mission import items as mi
+    from mission.geofence import to_local
+    from mission.plan_mission import RouteError, mission_data
+    from mission.qgc_plan import fence_from_items
+    from mission.route import Home
+    from mission.schema import parse_mission
+
+    home = Home(*origin)
+    g = mi.geodetic()
+    o = g.GeoOrigin(*home)
+    try:
+        rally = tuple(world_from_ned(tuple(g.geodetic_to_ned_m(o, it.x / 1e7, it.y / 1e7, home.alt_m + it.z)))
+                      for it in map(_item, got.get(RALLY, ())))
+        route = mi.to_route([_item(f) for f in got[MISSION]], home, rally)
+        fence_items = [_item(f) for f in got.get(FENCE, ())]
+        fence = to_local(fence_from_items(fence_items), home) if fence_items else None
+        data = mission_data(route, base, AUTOPILOT_MISSION, None if p_l is None else (p_l[0], p_l[1]), None, fence)
+    except (RouteError, ValueError) as err:
+        raise MissionError(str(err)) from None
+    return parse_mission(data, "the autopilot's mission"), route
+
+
 def leg_item_seqs(route: Any, m: Mission, n_items: int) -> list[tuple[int, ...]]:
     """For each leg the automaton flies (``m``'s waypoints, then the landing leg): every item
     seq reached when it ends (its navigation item, the DO items before it and its actions), in
@@ -276,34 +303,11 @@ class AutopilotMission:
         self._finish(*self._fly(m))
 
     def _convert(self) -> Mission:
-        from longline.base.frames import world_from_ned
-        from mission import items as mi
-        from mission.geofence import to_local
-        from mission.plan_mission import RouteError, mission_data
-        from mission.schema import parse_mission
-        from mission.qgc_plan import fence_from_items
-        from mission.route import Home
-
         view = self.comp.link.view
         if view.origin is None:
             raise MissionError("no HOME_POSITION from the autopilot yet: the mission's global items need it")
-        home = Home(*view.origin)
-        g = mi.geodetic()
-        o = g.GeoOrigin(*home)
-        rally = tuple(world_from_ned(tuple(g.geodetic_to_ned_m(o, it.x / 1e7, it.y / 1e7, home.alt_m + it.z)))
-                      for it in map(_item, self.got.get(RALLY, ())))
-        route = mi.to_route([_item(f) for f in self.got[MISSION]], home, rally)
-        fence_items = [_item(f) for f in self.got.get(FENCE, ())]
-        fence = to_local(fence_from_items(fence_items), home) if fence_items else None
-        p_l = view.p_l
-        try:
-            data = mission_data(route, self.base, AUTOPILOT_MISSION, None if p_l is None else (p_l[0], p_l[1]),
-                                None, fence)
-        except RouteError as err:
-            raise MissionError(str(err)) from None
-        m = parse_mission(data, "the autopilot's mission")
-        self.route = route
-        self.leg_seqs = leg_item_seqs(route, m, len(self.got[MISSION]))
+        m, self.route = mission_from_items(self.got, view.origin, self.base, view.p_l)
+        self.leg_seqs = leg_item_seqs(self.route, m, len(self.got[MISSION]))
         return m
 
     def _fly(self, m: Mission) -> tuple[bool, str]:

@@ -8,6 +8,8 @@ import json
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from companion.node import mission_download as md
 from mission import items as mi
@@ -132,3 +134,53 @@ def test_every_item_is_reached_by_some_leg():
     groups = md.leg_item_seqs(route, m, len(plan.items))
     assert groups == [(2, 1), (3,), (4,)]  # seq 0 (takeoff) is reached at lift-off
     assert sorted(s for g in groups for s in g) == [1, 2, 3, 4]
+
+
+# ------------------------------------------------------------------ a hostile autopilot's mission
+_LAT0, _LON0 = 473977420, 85455940  # degE7 about the home below
+_F = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=32), st.sampled_from((0.0, 1.0, -1.0, 0.02, 0.5)))
+_COMMANDS = st.one_of(st.sampled_from((mi.NAV_WAYPOINT, mi.NAV_LAND, mi.NAV_TAKEOFF, mi.NAV_RETURN_TO_LAUNCH,
+                                       mi.NAV_PAYLOAD_PLACE, mi.DO_GRIPPER, mi.DO_CHANGE_SPEED, 31, 17, 183)),
+                      st.integers(0, 65535))
+_FRAMES = st.one_of(st.sampled_from((mi.FRAME_GLOBAL_REL_INT, mi.FRAME_GLOBAL_INT, mi.FRAME_LOCAL_NED, 2)),
+                    st.integers(0, 255))
+_XY = st.one_of(st.integers(-2**31, 2**31 - 1), st.integers(-2000, 2000).map(lambda d: _LAT0 + d))
+
+
+@st.composite
+def _items(draw, commands=_COMMANDS, n_max=8):
+    n = draw(st.integers(0, n_max))
+    return tuple({"seq": i, "frame": draw(_FRAMES), "command": draw(commands), "current": int(i == 0),
+                  "autocontinue": draw(st.sampled_from((0, 1))), "param1": draw(_F), "param2": draw(_F),
+                  "param3": draw(_F), "param4": draw(_F), "x": draw(_XY), "y": draw(_XY), "z": draw(_F),
+                  "mission_type": 0} for i in range(n))
+
+
+@settings(max_examples=300, deadline=None)
+@given(_items(), _items(st.sampled_from((5000, 5001, 5002, 5003, 5004)), 4),
+       _items(st.just(5100), 3), st.sampled_from((None, (0.0, 0.0, 0.0), (3.0, -1.0, 0.0))))
+def test_whatever_an_autopilot_holds_the_companion_flies_it_or_refuses_it_by_name(mission, fence, rally, p_l):
+    """Random items, fences and rally points as a download hands them over (pymavlink's field
+    types, any values): the conversion gives a mission or a MissionError, never another exception
+    (which the companion would report as an "internal error")."""
+    got = {md.MISSION: mission, md.FENCE: fence, md.RALLY: rally}
+    try:
+        m, route = md.mission_from_items(got, (47.397742, 8.545594, 488.0), None, p_l)
+    except MissionError as err:
+        assert str(err)
+        return
+    assert m.route is not None and route.legs
+
+
+def test_a_plain_autopilot_mission_converts():
+    """The other side of the property above: TAKEOFF, a WAYPOINT 5 m north, LAND 10 m north."""
+    def it(seq, cmd, dlat, z):
+        return {"seq": seq, "frame": mi.FRAME_GLOBAL_REL_INT, "command": cmd, "current": int(seq == 0),
+                "autocontinue": 1, "param1": 0.0, "param2": 0.0, "param3": 0.0, "param4": float("nan"),
+                "x": _LAT0 + dlat, "y": _LON0, "z": z, "mission_type": 0}
+
+    got = {md.MISSION: (it(0, mi.NAV_TAKEOFF, 0, 1.5), it(1, mi.NAV_WAYPOINT, 450, 1.5), it(2, mi.NAV_LAND, 900, 0.0)),
+           md.FENCE: (), md.RALLY: ()}
+    m, route = md.mission_from_items(got, (47.397742, 8.545594, 488.0), None, None)
+    assert [leg.kind for leg in route.legs] == ["waypoint", "land"]
+    assert abs(m.landing.x_m - 10.0) < 0.05 and abs(m.landing.y_m) < 0.01
