@@ -184,3 +184,31 @@ def test_a_plain_autopilot_mission_converts():
     m, route = md.mission_from_items(got, (47.397742, 8.545594, 488.0), None, None)
     assert [leg.kind for leg in route.legs] == ["waypoint", "land"]
     assert abs(m.landing.x_m - 10.0) < 0.05 and abs(m.landing.y_m) < 0.01
+
+
+_NAMES = st.sampled_from(("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK", "MISSION_CURRENT",
+                          "HEARTBEAT"))
+_VALUE = st.one_of(st.integers(-5, 70000), st.floats(allow_nan=True), st.none(), st.text(max_size=3))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.tuples(_NAMES, st.sampled_from(((1, 1), (1, 1), (9, 1))),
+                          st.dictionaries(st.sampled_from(("count", "seq", "type", "mission_type", "frame", "x",
+                                                           "y", "z", "command")), _VALUE, max_size=6),
+                          st.integers(0, 800_000)), max_size=60))
+def test_the_download_client_survives_any_message_sequence(msgs):
+    """Any sequence of (partly malformed) mission messages and clock ticks: the client never
+    raises, answers only with the protocol's messages, and an "ok" download holds exactly the
+    announced count of items, in sequence order."""
+    t = 0
+    d, out = md.begin(t, (1, 1))
+    for name, src, fields, dt in msgs:
+        t += dt
+        d, out1 = md.on_message(d, t, name, src, fields)
+        d, out2 = md.tick(d, t)
+        for n, f in out1 + out2:
+            assert n in ("MISSION_REQUEST_LIST", "MISSION_REQUEST_INT", "MISSION_ACK") and f["target_system"] == 1
+    if d.result == "ok":
+        assert d.count == len(d.items) and [it["seq"] for it in d.items] == list(range(d.count))
+    else:
+        assert d.result is None or isinstance(d.result, str) and d.result
