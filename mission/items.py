@@ -298,9 +298,9 @@ def _check_fence_structure(its: list[MissionItem]) -> Refusal | None:
     while i < len(its):
         it = its[i]
         if it.command in (FENCE_POLY_INCL, FENCE_POLY_EXCL):
-            n = int(it.param1)
+            n = int(it.param1) if _finite(it.param1) else 0
             group = its[i:i + n]
-            if len(group) < n or any(g.command != it.command or g.param1 != it.param1 for g in group):
+            if n < 3 or len(group) < n or any(g.command != it.command or g.param1 != it.param1 for g in group):
                 return Refusal(it.seq, INVALID, f"{command_name(it.command)}: the polygon announces {n} "
                                "vertices; the items that follow do not all belong to it")
             i += n

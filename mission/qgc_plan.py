@@ -285,7 +285,10 @@ def fence_from_items(items) -> Fence:
     while i < len(its):
         it = its[i]
         if it.command in (mi.FENCE_POLY_INCL, mi.FENCE_POLY_EXCL):
-            n = int(it.param1)
+            n = int(it.param1) if math.isfinite(it.param1) else 0
+            if n < 3 or i + n > len(its):  # unchecked items: never loop or index past the list
+                raise ValueError(f"fence item {it.seq}: the polygon announces {it.param1!r} vertices "
+                                 f"({len(its) - i} items left)")
             polys.append(PolygonZone(tuple((v.x / mi.DEG_E7, v.y / mi.DEG_E7) for v in its[i:i + n]),
                                      it.command == mi.FENCE_POLY_INCL,
                                      int(it.param2) if it.command == mi.FENCE_POLY_INCL else 0))

@@ -212,3 +212,20 @@ def test_the_download_client_survives_any_message_sequence(msgs):
         assert d.count == len(d.items) and [it["seq"] for it in d.items] == list(range(d.count))
     else:
         assert d.result is None or isinstance(d.result, str) and d.result
+
+
+@pytest.mark.parametrize("count", [0.0, -2.0, 2.0, 7.0, float("nan"), float("inf")])
+def test_a_fence_polygon_with_a_wrong_vertex_count_is_refused_not_looped_on(count):
+    """Found by the property test above: a polygon vertex announcing 0 vertices made the fence
+    converter loop forever (growing memory until the machine ran out) and a count past the end
+    indexed past the list. Both the item check and the converter refuse it now."""
+    v = {"seq": 0, "frame": mi.FRAME_GLOBAL_INT, "command": mi.FENCE_POLY_INCL, "current": 0, "autocontinue": 0,
+         "param1": count, "param2": 0.0, "param3": 0.0, "param4": 0.0, "x": _LAT0, "y": _LON0, "z": 0.0,
+         "mission_type": 1}
+    items = [md._item(dict(v, seq=i)) for i in range(3)]
+    with pytest.raises(ValueError, match="vertices"):
+        q.fence_from_items(items)
+    assert mi.check_mission(items, mi.FENCE) is not None or mi.check_item(items[0], mi.FENCE) is not None
+    got = {md.MISSION: (), md.FENCE: tuple(dict(v, seq=i) for i in range(3)), md.RALLY: ()}
+    with pytest.raises(MissionError):
+        md.mission_from_items(got, (47.397742, 8.545594, 488.0), None, None)
