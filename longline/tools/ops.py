@@ -92,17 +92,16 @@ def monitor(vehicle: str, on_state: Callable[[dict], None], on_event: Callable[[
     number of state samples. ``record`` writes them as CSV (one column per field). With
     ``wait_s`` the vehicle's liveliness token must answer within that time (else
     :class:`NoVehicle`, as for ``request``); ``duration_s`` counts from then."""
-    import queue
-
-    q: queue.Queue = queue.Queue()
     n = 0
     writer = None
     fh = None
     with session(endpoint, config_file, credentials) as s:
-        subs = [s.declare_subscriber(f"longline/{vehicle}/telemetry/state",
-                                     lambda smp: q.put(("state", smp.payload.to_string()))),
-                s.declare_subscriber(f"longline/{vehicle}/telemetry/event",
-                                     lambda smp: q.put(("event", smp.payload.to_string())))]
+        # channel subscribers, polled here: no Python callback runs on Zenoh's threads, so Ctrl-C's
+        # undeclare cannot wait on a callback that waits for this thread (the monitor hung on
+        # SIGINT now and then in CI with callback subscribers)
+        subs = [s.declare_subscriber(f"longline/{vehicle}/telemetry/state"),
+                s.declare_subscriber(f"longline/{vehicle}/telemetry/event")]
+        kinds = ("state", "event")
         if wait_s is not None:
             try:
                 wait_for_vehicle(s, vehicle, wait_s)
@@ -113,26 +112,28 @@ def monitor(vehicle: str, on_state: Callable[[dict], None], on_event: Callable[[
         t_end = None if duration_s is None else time.monotonic() + duration_s
         try:
             while not stop() and (t_end is None or time.monotonic() < t_end):
-                try:
-                    kind, text = q.get(timeout=0.1)
-                except queue.Empty:
+                got = [(k, sub.try_recv()) for k, sub in zip(kinds, subs)]
+                got = [(k, smp) for k, smp in got if smp is not None]
+                if not got:
+                    time.sleep(0.01)
                     continue
-                try:
-                    data = json.loads(text)
-                except json.JSONDecodeError:
-                    continue
-                if kind == "event":
-                    on_event(data)
-                    continue
-                n += 1
-                on_state(data)
-                if record is not None:
-                    if writer is None:
-                        Path(record).parent.mkdir(parents=True, exist_ok=True)
-                        fh = open(record, "w", newline="")
-                        writer = csv.DictWriter(fh, fieldnames=list(data), extrasaction="ignore")
-                        writer.writeheader()
-                    writer.writerow(data)
+                for kind, smp in got:
+                    try:
+                        data = json.loads(smp.payload.to_string())
+                    except (json.JSONDecodeError, UnicodeDecodeError):
+                        continue
+                    if kind == "event":
+                        on_event(data)
+                        continue
+                    n += 1
+                    on_state(data)
+                    if record is not None:
+                        if writer is None:
+                            Path(record).parent.mkdir(parents=True, exist_ok=True)
+                            fh = open(record, "w", newline="")
+                            writer = csv.DictWriter(fh, fieldnames=list(data), extrasaction="ignore")
+                            writer.writeheader()
+                        writer.writerow(data)
         finally:
             for sub in subs:
                 sub.undeclare()
