@@ -104,6 +104,11 @@ def proc_state(p: subprocess.Popen) -> str:
 
 # --------------------------------------------------------------------------- processes
 
+
+def _default_sigint() -> None:
+    """In a child, before exec: SIGINT back to its default disposition."""
+    _signal.signal(_signal.SIGINT, _signal.SIG_DFL)
+
 class Proc:
     """A child process with its output (stdout and stderr) in a log file."""
 
@@ -113,8 +118,12 @@ class Proc:
         self._fh = open(self.log, "w")
         self.spawned_wall = time.time()
         self.spawned = time.monotonic()
+        # SIGINT at its default in the child (a Ctrl-C stops it): a harness started in the
+        # background of a non-interactive shell inherits SIGINT ignored, and a child Python then
+        # never raises KeyboardInterrupt, so the tests that stop a process with SIGINT would hang
         self.p = subprocess.Popen(list(args), stdout=self._fh, stderr=subprocess.STDOUT, env=dict(env or ENV),
-                                  cwd=cwd, stdin=subprocess.PIPE if stdin else subprocess.DEVNULL)
+                                  cwd=cwd, stdin=subprocess.PIPE if stdin else subprocess.DEVNULL,
+                                  preexec_fn=_default_sigint)
 
     @classmethod
     def longline(cls, name: str, args: Sequence[str], log: Path, **kw: Any) -> "Proc":
