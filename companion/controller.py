@@ -43,6 +43,10 @@ class CompanionConst(NamedTuple):
     robust: RobustConst  # robust.on: the `robust` controller (docs/robust-control.md), else the paper's
 
 
+#: ``Measurement.a_l`` of a direct load measurement: no model acceleration, the law differentiates v_l
+NO_ACCEL: Vec3 = (math.nan, math.nan, math.nan)
+
+
 class Measurement(NamedTuple):
     """What the companion knows of the vehicle and the load (world z up, SI)."""
 
@@ -254,7 +258,7 @@ def companion_step(st, meas, dt, cc):
 def _virtual_load(meas, l):
     """After a full release the laws see a virtual load hanging ``l`` straight below the quad."""
     return Measurement((meas.p_q[0], meas.p_q[1], meas.p_q[2] - l), meas.v_q, (0.0, 0.0, 1.0),
-                       (0.0, 0.0, 0.0), meas.quat, meas.p_q, meas.v_q, 0.0, (math.nan, math.nan, math.nan))
+                       (0.0, 0.0, 0.0), meas.quat, meas.p_q, meas.v_q, 0.0, NO_ACCEL)
 
 
 @njit

@@ -32,7 +32,7 @@ from numba.extending import overload
 
 from companion import cable_estimator as ce
 from companion.cable_estimator import EstConst
-from companion.controller import Measurement
+from companion.controller import NO_ACCEL, Measurement
 from companion.estimator_params import CableEstimatorParams, est_const
 from longline.base import vec as v
 from longline.base.jit import JIT_ENABLED, njit
@@ -111,7 +111,7 @@ def _part_function(paper_impl, real_impl, name: str):
 def measure(s, pc):
     """The in-process sensor: exact state (the paper's plant has no sensor model)."""
     return Measurement(s.p_l, s.v_l, s.q, s.w_c, s.quat, quad_position(s, pc), quad_velocity(s, pc),
-                       math.nan, (math.nan, math.nan, math.nan))  # no tension sensor on the paper plant
+                       math.nan, NO_ACCEL)  # no tension sensor on the paper plant
 
 
 @njit
@@ -189,7 +189,7 @@ def _unpack(buf, i):
 @njit
 def _companion_view(rd):
     p_l, v_l, q, w_c, quat = measurement_of(rd)
-    return Measurement(p_l, v_l, q, w_c, quat, rd.p_q, rd.v_q, rd.tension_n, (math.nan, math.nan, math.nan))
+    return Measurement(p_l, v_l, q, w_c, quat, rd.p_q, rd.v_q, rd.tension_n, NO_ACCEL)
 
 
 @njit
@@ -204,6 +204,16 @@ def _fix_slots(lo):
 
 
 @njit
+def _record_fix(fixes, k, n_fix, rd):
+    """Step ``k``'s load fix into its ring slot: ``[k, p_l (3), v_l (3)]`` (the tension is not a
+    fix's: the companion reads it with the quad's state)."""
+    b = fixes[(k // n_fix) % fixes.shape[0]]
+    b[0] = k
+    b[1], b[2], b[3] = rd.p_l
+    b[4], b[5], b[6] = rd.v_l
+
+
+@njit
 def _obs_step(plant, est, fixes, last_fix, rd, delay, k):
     """Degraded load observations at step ``k``: record a fix (every ``n_fix`` steps, the
     reading of now), and at a control tick predict the EKF to the late quad reading's stamp, fuse
@@ -211,11 +221,7 @@ def _obs_step(plant, est, fixes, last_fix, rd, delay, k):
     lo = plant.lo
     nb = fixes.shape[0]
     if k % lo.n_fix == 0:
-        b = fixes[(k // lo.n_fix) % nb]
-        b[0] = k
-        b[1], b[2], b[3] = rd.p_l
-        b[4], b[5], b[6] = rd.v_l
-        b[7] = rd.tension_n
+        _record_fix(fixes, k, lo.n_fix, rd)
     old = _late_reading(plant, delay, k)
     t_q = max(k - plant.n_lat, 0) * lo.dt_s
     est = ce.est_predict(est, t_q, ce.QuadInput(old.p_q, old.v_q, old.quat, 0.0, old.acc_b, math.nan), lo.ec)
@@ -251,16 +257,13 @@ def _real_sensors_init(plant, s, m_l):
         _pack(delay, i, rd)
     lo = plant.lo
     meas = _companion_view(rd)
-    fixes = np.full((_fix_slots(lo), 8), -1.0)
+    fixes = np.full((_fix_slots(lo), 7), -1.0)
     fixes[:, 0] = -(10**9)
     est = ce.est_init(lo.ec, 0.0, ce.QuadInput(rd.p_q, rd.v_q, rd.quat, 0.0, rd.acc_b, math.nan), meas.q, meas.w_c)
     last_fix = -1
     if lo.n_fix > 0:
         # the first fix: at once (the start's geometry, the cable slack on the ground)
-        fixes[0, 0] = 0.0
-        fixes[0, 1], fixes[0, 2], fixes[0, 3] = rd.p_l
-        fixes[0, 4], fixes[0, 5], fixes[0, 6] = rd.v_l
-        fixes[0, 7] = rd.tension_n
+        _record_fix(fixes, 0, lo.n_fix, rd)
         est = ce.est_update_load_fix(est, 0.0, ce.LoadFix(rd.p_l, rd.v_l, lo.has_vel), lo.ec)
         last_fix = 0
         out = ce.est_output(est, 0.0, lo.ec)
@@ -278,11 +281,7 @@ def _real_sensors_step(plant, aux, s, m_l, k):
         if k % plant.lo.ratio == 0:
             est, last_fix, meas = _obs_step(plant, est, fixes, last_fix, rd, delay, k)
         else:  # only record the fix
-            b = fixes[(k // plant.lo.n_fix) % fixes.shape[0]]
-            b[0] = k
-            b[1], b[2], b[3] = rd.p_l
-            b[4], b[5], b[6] = rd.v_l
-            b[7] = rd.tension_n
+            _record_fix(fixes, k, plant.lo.n_fix, rd)
     return rng, delay, rd, exact, est, fixes, last_fix, meas
 
 
