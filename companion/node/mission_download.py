@@ -148,9 +148,9 @@ def mission_from_items(got: dict, origin: tuple, base: Any, p_l: tuple | None) -
     for mtype, what in ((MISSION, "mission"), (FENCE, "fence"), (RALLY, "rally point")):
         # longline's item rules first (the autopilot may accept what longline cannot fly, and the
         # converters below take checked items only)
-        its = got.get(mtype, ())
-        bad = next((r for r in (mi.check_item(_item(f), mtype) for f in its) if r is not None), None)
-        bad = bad or mi.check_mission([_item(f) for f in its], mtype)
+        its = [_item(f) for f in got.get(mtype, ())]
+        bad = next((r for r in (mi.check_item(it, mtype) for it in its) if r is not None), None)
+        bad = bad or mi.check_mission(its, mtype)
         if bad is not None:
             raise MissionError(f"the autopilot's {what}: {bad}")
     home = Home(*origin)
