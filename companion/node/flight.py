@@ -335,6 +335,12 @@ class Companion(ManyFlights, CommandsMixin, BusyMixin, FlightEndMixin):
         return meas if self.ap is None else self.ap.measurement(meas, f)
 
     def _commands_pending(self) -> bool:
+        """A command sent less than ``ACK_HOLD_S`` ago is still unanswered: the arming and mode
+        sequence waits for it. Never in flight: the loop keeps streaming setpoints while an ack
+        is outstanding (on a lossy link a lost ack held the loop for 0.2 s, right after a payload
+        release; docs/faults.md)."""
+        if self.phase == "flying":
+            return False
         now = time.monotonic()
         return any(pc.result is None and now - pc.sent_wall < ACK_HOLD_S for pc in self.link.pending.values())
 
@@ -406,12 +412,16 @@ class Companion(ManyFlights, CommandsMixin, BusyMixin, FlightEndMixin):
                 self.link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
             return
         pc = pend.get(M.MAV_CMD_DO_SET_MODE)
-        if pc is None or (pc.result is not None and pc.result != M.MAV_RESULT_ACCEPTED):
+        # in the mode: its ack, or the heartbeat that shows it (an ack lost on the link must not
+        # leave the vehicle flying the at-rest setpoint until the retry's ack comes back)
+        in_mode = (pc is not None and pc.result == M.MAV_RESULT_ACCEPTED) or \
+            view.custom_mode == self.profile.offboard_custom_mode
+        if not in_mode and (pc is None or (pc.result is not None and pc.result != M.MAV_RESULT_ACCEPTED)):
             self.link.command(M.MAV_CMD_DO_SET_MODE, 1 | 128, *self.profile.offboard_mode)
-        elif pc.result == M.MAV_RESULT_ACCEPTED and self.ap is not None:
+        elif in_mode and self.ap is not None:
             self.phase = "calibrating"  # the thrust scale from a hover of the quad alone, then t = 0
             self.ap.start_calibration(self.max_thrust_n)
-        elif pc.result == M.MAV_RESULT_ACCEPTED:
+        elif in_mode:
             self.phase = "flying"  # the next state is the flight's t = 0
 
     def _calibrate(self) -> None:

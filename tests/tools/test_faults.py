@@ -303,7 +303,7 @@ def test_firefighting_through_10pc_loss_and_20ms_jitter_ends_landed_with_its_loa
             px.stop()
         rig.close()
     s = json.loads((out / "summary.json").read_text())
-    fig = {"status": s["status"], "stable": s["stable"], "sim_time_s": s["sim_time_s"],
+    fig = {"status": s["status"], "reason": s.get("reason"), "stable": s["stable"], "sim_time_s": s["sim_time_s"],
            "landing_error_m": s["landing_error_m"], "mass_settle_s": s["mass_settle_s"],
            "max_load_pos_err_m": s["max_load_pos_err_m"], "control_periods": s["control_periods"],
            "deadline_misses": s["deadline_misses"], "plant_final": st["final"],
@@ -313,7 +313,8 @@ def test_firefighting_through_10pc_loss_and_20ms_jitter_ends_landed_with_its_loa
     REPORT[f"lossy_flight_{stem}"] = fig
     print(f"\n{stem}, 10 % loss + 20 ms ± 10 ms both ways:", json.dumps(fig))
     assert rc in (0, 1), rig.diag()
-    assert s["status"] in (("completed",) if stem == "firefighting-robust" else ("completed", "diverged")), s["status"]
+    assert s["status"] in (("completed",) if stem == "firefighting-robust" else ("completed", "diverged")), \
+        (s["status"], s.get("reason"), tail(comp.log, 4000))
     assert st["final"]["armed"] is False and st["final"]["pinned"] is True, st["final"]
     assert st["final"]["released_kg"] in (0.0, pytest.approx(0.04, abs=1e-6)), "released at most once"
     assert st["final"]["load_mass_kg"] == pytest.approx(0.095 - st["final"]["released_kg"], abs=1e-6)
