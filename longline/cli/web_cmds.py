@@ -13,7 +13,7 @@ from rich.markup import escape
 from longline.cli.common import EXIT_BAD_INPUT, err
 
 
-def serve(vehicle: str, zargs: dict, host: str, port: int, duration_s: Optional[float]) -> None:
+def serve(vehicle: str, zargs: dict, host: str, port: int, duration_s: Optional[float], nice: int = 10) -> None:
     """Serve the page until Ctrl-C / SIGTERM (or ``duration_s``); every vehicle on the bus is in
     the picker, ``vehicle`` preselected (``?vehicle=``). A port that cannot be bound exits 2."""
     try:
@@ -36,7 +36,7 @@ def serve(vehicle: str, zargs: dict, host: str, port: int, duration_s: Optional[
 
     try:
         run_web_monitor(zargs["endpoint"], zargs["config_file"], zargs["credentials"], host, port,
-                        stop=stop, on_ready=ready, log=lambda s: err.print(escape(s)))
+                        stop=stop, on_ready=ready, log=lambda s: err.print(escape(s)), nice=nice)
     except OSError as e:
         err.print(f"[red]error:[/red] cannot serve on {escape(host)}:{port}: {escape(str(e))}")
         raise typer.Exit(EXIT_BAD_INPUT) from None

@@ -133,6 +133,7 @@ def monitor(
     web: Annotated[bool, typer.Option("--web", help="serve the live web monitor instead (docs/webmonitor.md): every vehicle on the bus, --vehicle preselected; the buttons go through the router's access control")] = False,
     port: Annotated[int, typer.Option(min=1, max=65535, help="--web: the page's TCP port")] = 8765,
     host: Annotated[str, typer.Option(help="--web: listen on this address (the page has no login of its own: keep 127.0.0.1)")] = "127.0.0.1",
+    nice: Annotated[int, typer.Option(min=0, max=19, help="--web: run the monitor this much nicer than normal (0: not at all), so a companion on the same cores keeps the CPU (docs/webmonitor.md, Cost)")] = 10,
 ) -> None:
     """Live dashboard of a vehicle: phase, mode, location, load and quad, mass estimate vs true,
     cable tension and angle, load error, link health, the last events (fits 80x24; Ctrl-C to
@@ -144,7 +145,7 @@ def monitor(
     if web:
         from longline.cli.web_cmds import serve
 
-        serve(vehicle, _zenoh_args(zenoh, zenoh_config, zenoh_credentials), host, port, duration_s)
+        serve(vehicle, _zenoh_args(zenoh, zenoh_config, zenoh_credentials), host, port, duration_s, nice)
         return
 
     from rich.console import Console

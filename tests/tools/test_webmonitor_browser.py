@@ -19,6 +19,7 @@ from the page.
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import time
@@ -30,6 +31,7 @@ import pytest
 import yaml
 
 from longline.tools.harness import ENV as _ENV
+from longline.tools.webmonitor.server import NICE
 from longline.tools.harness import PY, PlantProcess, Proc, TelemetryWatcher, free_tcp_port, free_udp_port, run_longline, start_router, wait_until
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -138,6 +140,15 @@ def page_sample(d) -> dict:
                 reply: g('reply').textContent, reply_id: g('reply').dataset.id, reply_ok: g('reply').dataset.ok};""")
 
 
+def thread_niceness(pid: int) -> list[int]:
+    """The niceness of every thread of a process (field 19 of /proc/PID/task/TID/stat)."""
+    out = []
+    for st in Path(f"/proc/{pid}/task").glob("*/stat"):
+        fields = st.read_text().rsplit(")", 1)[1].split()
+        out.append(int(fields[16]))
+    return out
+
+
 def num(x) -> float | None:
     return None if x in (None, "") else float(x)
 
@@ -175,6 +186,12 @@ def test_web_monitor_in_chromium_operator_and_viewer(tmp_path):
         wait_until(lambda: (s := watcher.last()) is not None and s.get("phase") == "idle", 180,
                    "the companion to connect to the plant", diag, period=0.2)
         wait_until(lambda: "serving http" in op_web.text() and "serving http" in view_web.text(), 60, "the web monitors", diag)
+        # both monitors (module and CLI) run nicer than the companion, every thread of them
+        # (zenoh's runtime threads included: Linux niceness is per thread, docs/webmonitor.md)
+        base = os.getpriority(os.PRIO_PROCESS, comp.p.pid)
+        for w in (op_web, view_web):
+            nices = thread_niceness(w.p.pid)
+            assert len(nices) > 2 and set(nices) == {base + NICE}, (nices, base)
 
         # ---- the operator's page: the vehicle, its role, the start button
         d = browser()

@@ -9,7 +9,7 @@ import sys
 import threading
 from pathlib import Path
 
-from longline.tools.webmonitor.server import run_web_monitor
+from longline.tools.webmonitor.server import NICE, run_web_monitor
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -23,6 +23,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mission", action="append", default=[], metavar="[VEHICLE=]FILE",
                     help="mission file for the planned route (repeatable)")
     ap.add_argument("--read-only", action="store_true", help="buttons disabled whatever the role")
+    ap.add_argument("--nice", type=int, default=NICE, choices=range(0, 20), metavar="0-19",
+                    help=f"scheduling niceness added to this process (default {NICE}; 0: none)")
     a = ap.parse_args(argv)
     missions = {}
     for spec in a.mission:
@@ -39,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     run_web_monitor(a.zenoh, a.zenoh_config, a.zenoh_credentials, a.host, a.port, a.vehicle, missions,
-                    a.read_only, stop)
+                    a.read_only, stop, nice=a.nice)
     return 0
 
 

@@ -27,6 +27,7 @@ import asyncio
 import collections
 import json
 import math
+import os
 import threading
 import time
 from dataclasses import dataclass, field
@@ -42,6 +43,9 @@ EVENTS = 300
 STATE_PERIOD_US = 40_000  # the companion's 25 Hz (companion.node.bus.STATE_RATE_HZ)
 QUERY_TIMEOUT_S = 10.0
 COMMANDS = ("start", "release-load", "land", "abort")
+#: Niceness the monitor adds to itself by default: the page is presentation, the companion's loop
+#: on the same cores must win the CPU (docs/webmonitor.md, "Cost").
+NICE = 10
 MIN_FLYABLE_LOAD_KG = 0.05  # what the companion keeps (companion.node.flight): "release all" drops the rest
 
 
@@ -416,19 +420,40 @@ def make_app(hub: Hub, read_only: bool = False):
     return app
 
 
+def lower_priority(nice: int) -> None:
+    """Add ``nice`` to the niceness of every thread of this process. On Linux niceness is per
+    thread, and a thread inherits its creator's: the threads already running (an import may
+    start one) are reniced one by one, those started later (the Zenoh thread, zenoh's runtime,
+    the executor) inherit the main thread's."""
+    if not nice:
+        return
+    try:
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:  # no /proc: the calling thread only
+        os.nice(nice)
+        return
+    for tid in tids:
+        try:
+            os.setpriority(os.PRIO_PROCESS, tid, min(19, os.getpriority(os.PRIO_PROCESS, tid) + nice))
+        except (ProcessLookupError, PermissionError):  # a thread that ended meanwhile
+            pass
+
+
 def run_web_monitor(endpoint: str | None = None, config_file: Path | None = None, credentials: Path | None = None,
                     host: str = "127.0.0.1", port: int = 8765, vehicles: Sequence[str] | None = None,
                     missions: dict[str, Path] | None = None, read_only: bool = False,
                     stop: threading.Event | None = None, on_ready: Callable[[str], None] | None = None,
-                    log: Callable[[str], None] = lambda s: print(s, flush=True)) -> None:
+                    log: Callable[[str], None] = lambda s: print(s, flush=True), nice: int = NICE) -> None:
     """Serve the web monitor on ``http://host:port/`` until ``stop`` is set (or Ctrl-C/SIGTERM in
     the caller). ``endpoint``/``config_file``/``credentials``: the Zenoh session, as for
     ``longline monitor``; ``vehicles``: only these (default: every vehicle alive on the bus);
     ``missions``: ``{vehicle or "*": mission file}`` for the planned route (else a mission of
     mission/examples with the reported name); ``read_only``: buttons disabled whatever the role.
-    ``on_ready(url)`` is called once the server listens."""
+    ``on_ready(url)`` is called once the server listens. ``nice``: added to the niceness of
+    every thread of the process (``lower_priority``)."""
     from aiohttp import web
 
+    lower_priority(nice)
     hub = Hub(endpoint, config_file, credentials, vehicles, missions, log)
     stop = stop or threading.Event()
 
