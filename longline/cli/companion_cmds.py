@@ -29,7 +29,7 @@ class LoadSource(str, Enum):
 
 
 def companion(
-    mavlink: Annotated[str, typer.Option("--mavlink", help="autopilot link: udpin://, udpout://, tcpout://HOST:PORT or serial:///dev/X:BAUD")] = "udpout://127.0.0.1:14540",
+    mavlink: Annotated[str, typer.Option("--mavlink", help="autopilot link: udpin://, udpout://, tcpout://HOST:PORT, tcp:HOST:PORT, udp://:PORT or serial:///dev/X:BAUD")] = "udpout://127.0.0.1:14540",
     vehicle: Annotated[str, typer.Option(help="vehicle name: Zenoh keys live under longline/<vehicle>/")] = "vehicle1",
     autopilot: Annotated[Autopilot, typer.Option(help="autopilot profile")] = Autopilot.longline,
     zenoh: ZenohEndpoint = None,
@@ -45,6 +45,7 @@ def companion(
     load_rate_hz: Annotated[Optional[float], typer.Option(min=1.0, max=2000.0, help="odometry: ask for the load at this rate (below the control rate the load is estimated between reports)")] = None,
     load_key: Annotated[Optional[str], typer.Option(help="zenoh load source key (default longline/<vehicle>/load)")] = None,
     signing_key_file: SigningKeyFile = None,
+    set_params: Annotated[bool, typer.Option("--set-params", help="ardupilot: set the parameters the companion needs (GUID_OPTIONS bit 3, thrust as thrust) instead of refusing to fly without them (docs/ardupilot.md)")] = False,
 ) -> None:
     """Run the companion: fly missions against a MAVLink autopilot; Zenoh for telemetry and commands."""
     from companion.node.flight import RequestError
@@ -70,7 +71,8 @@ def companion(
     try:
         result = run_companion(mavlink, vehicle, autopilot.value, m, start, out_dir, exit_when_done, zargs,
                                rate_hz=rate_hz, load_source=load_source.value, load_rate_hz=load_rate_hz,
-                               load_key=load_key, signing_key=key.secret if key is not None else None)
+                               load_key=load_key, signing_key=key.secret if key is not None else None,
+                               set_params=set_params)
     except RequestError as e:
         err.print(f"[red]error:[/red] {escape(str(e))}")
         raise typer.Exit(EXIT_BAD_INPUT) from None

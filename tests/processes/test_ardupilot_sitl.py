@@ -66,7 +66,7 @@ def companion_cmd(out: Path, *extra: str) -> list[str]:
 
 
 def fly(tmp: Path, params: dict | None = None, timeout_s: float = 600.0,
-        kill_after: str | None = None) -> tuple[int, str, ArduCopterSitl]:
+        kill_after: str | None = None, extra: tuple[str, ...] = ()) -> tuple[int, str, ArduCopterSitl]:
     """arducopter + the companion; returns (companion exit code, its output, the stopped SITL)."""
     sitl = ArduCopterSitl(tmp / "ap", speedup=SPEEDUP, params=params, ap_dir=AP_DIR)
     sitl.start()
@@ -75,7 +75,7 @@ def fly(tmp: Path, params: dict | None = None, timeout_s: float = 600.0,
     proc = None
     try:
         with open(log, "w") as logf:
-            proc = subprocess.Popen(companion_cmd(out), env=ENV, stdout=logf, stderr=subprocess.STDOUT,
+            proc = subprocess.Popen(companion_cmd(out, *extra), env=ENV, stdout=logf, stderr=subprocess.STDOUT,
                                     start_new_session=True)
         end = time.monotonic() + timeout_s
         while proc.poll() is None and time.monotonic() < end:
@@ -136,6 +136,16 @@ def test_refuses_without_guid_options_thrust_bit(tmp_path):
     assert "GUID_OPTIONS = 0 lacks bit 3" in text, text[-3000:]
     assert "refusing to fly" in text
     assert "calibrating" not in text and not (tmp_path / "out" / "summary.json").exists()
+
+
+def test_set_params_sets_guid_options_and_flies(tmp_path):
+    """The same wrong GUID_OPTIONS with --set-params: the companion sets bit 3 itself, reads it
+    back and goes on to the hover calibration (stopped there: the flight is the test above)."""
+    _, text, sitl = fly(tmp_path, params={"GUID_OPTIONS": 0}, timeout_s=300, kill_after="calibrating",
+                        extra=("--set-params",))
+    sitl.stop()
+    assert "setting GUID_OPTIONS 0 -> 8" in text, text[-3000:]
+    assert "refusing to fly" not in text and "calibrating" in text, text[-3000:]
 
 
 def test_refuses_without_payload(tmp_path):
