@@ -33,8 +33,13 @@ import time
 from pathlib import Path
 from typing import Any
 
+from longline.base.priority import lower_this_thread, lower_threads
 from longline.base.zenoh_config import ZenohConfigError, describe_open_failure, zenoh_config
 
+#: niceness added to every thread of the companion but the control loop's: zenoh's runtime, its
+#: callbacks and the two writer threads (docs/webmonitor.md "Cost": a watcher of the telemetry
+#: made zenoh send what it had dropped, on the companion's cores)
+TELEMETRY_NICE = 10
 SCHEMA_STATE = "longline.state/1"
 SCHEMA_EVENT = "longline.event/1"
 SCHEMA_REPLY = "longline.reply/1"
@@ -183,6 +188,8 @@ class ZenohBus:
                 s.close()
                 return
             self.session = s
+        # zenoh's runtime threads (and its callbacks) after the control loop (the main thread)
+        lower_threads(TELEMETRY_NICE, keep={threading.main_thread().native_id})
         self.log(f"[companion] zenoh node up: {self.prefix}/...")
 
     # callbacks on Zenoh's threads ------------------------------------------------
@@ -268,6 +275,7 @@ class ZenohBus:
             self.states_dropped += 1
 
     def _write_states(self) -> None:
+        lower_this_thread(TELEMETRY_NICE)
         while (item := self._states.get()) is not None:
             state, t_us = item
             try:
@@ -287,6 +295,7 @@ class ZenohBus:
             self.events_dropped += 1
 
     def _write_events(self) -> None:
+        lower_this_thread(TELEMETRY_NICE)
         while (text := self._events.get()) is not None:
             try:
                 self.pub_event.put(text)

@@ -27,7 +27,6 @@ import asyncio
 import collections
 import json
 import math
-import os
 import threading
 import time
 from dataclasses import dataclass, field
@@ -35,9 +34,10 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from companion.automaton import LOCATION_NAMES
+from longline.base.priority import lower_threads
 
 STATIC = Path(__file__).resolve().parent / "static"
-PUSH_HZ = 20.0
+PUSH_HZ = 10.0  # the page redraws at 10 Hz (static/app.js REDRAW_MS)
 HISTORY = 3000  # state samples kept per vehicle (2 min at 25 Hz), sent to a (re)connecting page
 EVENTS = 300
 STATE_PERIOD_US = 40_000  # the companion's 25 Hz (companion.node.bus.STATE_RATE_HZ)
@@ -420,25 +420,6 @@ def make_app(hub: Hub, read_only: bool = False):
     return app
 
 
-def lower_priority(nice: int) -> None:
-    """Add ``nice`` to the niceness of every thread of this process. On Linux niceness is per
-    thread, and a thread inherits its creator's: the threads already running (an import may
-    start one) are reniced one by one, those started later (the Zenoh thread, zenoh's runtime,
-    the executor) inherit the main thread's."""
-    if not nice:
-        return
-    try:
-        tids = [int(t) for t in os.listdir("/proc/self/task")]
-    except OSError:  # no /proc: the calling thread only
-        os.nice(nice)
-        return
-    for tid in tids:
-        try:
-            os.setpriority(os.PRIO_PROCESS, tid, min(19, os.getpriority(os.PRIO_PROCESS, tid) + nice))
-        except (ProcessLookupError, PermissionError):  # a thread that ended meanwhile
-            pass
-
-
 def run_web_monitor(endpoint: str | None = None, config_file: Path | None = None, credentials: Path | None = None,
                     host: str = "127.0.0.1", port: int = 8765, vehicles: Sequence[str] | None = None,
                     missions: dict[str, Path] | None = None, read_only: bool = False,
@@ -450,10 +431,10 @@ def run_web_monitor(endpoint: str | None = None, config_file: Path | None = None
     ``missions``: ``{vehicle or "*": mission file}`` for the planned route (else a mission of
     mission/examples with the reported name); ``read_only``: buttons disabled whatever the role.
     ``on_ready(url)`` is called once the server listens. ``nice``: added to the niceness of
-    every thread of the process (``lower_priority``)."""
+    every thread of the process (``longline.base.priority``)."""
     from aiohttp import web
 
-    lower_priority(nice)
+    lower_threads(nice)  # every thread; those started later inherit the main thread's
     hub = Hub(endpoint, config_file, credentials, vehicles, missions, log)
     stop = stop or threading.Event()
 
