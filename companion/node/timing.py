@@ -1,6 +1,10 @@
 """The companion's timing rules and the fields it publishes (one place for the loop and its mixins)."""
 
-HEARTBEAT_LOSS_S = 3.0
+#: the autopilot counts as lost after this long without its HEARTBEAT (1 Hz): five missed, as
+#: mavlink.io's heartbeat protocol says of RF links ("four or five"). Three (the earlier value)
+#: was two lost heartbeats plus the link's delay: on a 10 % lossy link that is about one window
+#: in a hundred, and a lossy flight ended link-lost mid-cruise (docs/faults.md).
+HEARTBEAT_LOSS_S = 5.0
 LANDING_TIMEOUT_S = 60.0  # vehicle time from the land command to the disarm
 #: log columns published in every telemetry/state sample (None until flying)
 STATE_FIELDS = ("t_s", "load_x_m", "load_y_m", "load_z_m", "load_vx_m_s", "load_vy_m_s", "load_vz_m_s",

@@ -327,7 +327,9 @@ def test_many_flights_from_where_the_vehicle_rests(rig, tmp_path):
         assert s["stable"] is True and s["landing_error_m"] < 0.02 and s["max_psi_q"] < 0.05, s
     s = flights[3]["summary"]
     assert s["stable"] is None and s["landing_error_m"] is None, s
-    assert s["reason"] == "land command in location 5" and s["final_location"] == 5
+    # sent in the transit (5); the CLI's start-up (1-2 s of wall time, several seconds of lockstep
+    # vehicle time) may bring it into the approach (6): either way before the landing point
+    assert s["final_location"] in (5, 6) and s["reason"] == f"land command in location {s['final_location']}", s
 
 
 @pytest.mark.slow
@@ -358,7 +360,7 @@ def test_a_restarted_plant_is_a_new_vehicle_and_the_companion_is_ready_for_it(ri
     assert not any("flight finished before" in t or "land denied" in t for t in obs.texts()), obs.texts()
     flights = flight_summaries(runs)
     assert [f["status"] for f in flights] == ["completed", "completed", "link-lost"]
-    # a plant that takes over 3 s to start again is first a lost heartbeat, then a new boot
+    # a plant that takes over 5 s to start again is first a lost heartbeat, then a new boot
     assert ("rebooted in flight" in flights[2]["reason"] or "heartbeat lost in flight" in flights[2]["reason"]), flights
     assert flights[2]["summary"]["stable"] is None and obs.has_event("the autopilot rebooted")
     ok(cli("cmd", "start", "--vehicle", v), rig)  # and flies again
