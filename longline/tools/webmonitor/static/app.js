@@ -5,6 +5,10 @@
 const $ = (id) => document.getElementById(id);
 const WINDOW_S = 90;            // seconds of vehicle time in the charts and trails
 const MAX_SAMPLES = 3000;
+// redraw at most this often (10 Hz, the issue's live rate): drawing is what the page costs, and on
+// a machine it shares with the companion every frame drawn is CPU the control loop may miss
+// (docs/webmonitor.md "Cost")
+const REDRAW_MS = 100;
 const LOC_COLORS = ["#bbb", "#8dd3c7", "#bebada", "#fb8072", "#80b1d3", "#fdb462", "#b3de69",
   "#fccde5", "#d9d9d9", "#bc80bd", "#ccebc5", "#ffed6f", "#a6cee3", "#b2df8a", "#999"];
 
@@ -49,9 +53,9 @@ function handle(msg) {
     if (msg.vehicle !== S.selected) return;
     S.samples = msg.states || []; S.events = msg.events || []; S.route = msg.route; S.link = msg.link;
     renderEvents(true);
-    S.dirty = true;
+    redraw();
   } else if (msg.type === "route") {
-    if (msg.vehicle === S.selected) { S.route = msg.route; S.dirty = true; }
+    if (msg.vehicle === S.selected) { S.route = msg.route; redraw(); }
   } else if (msg.type === "states") {
     if (msg.vehicle !== S.selected) return;
     for (const s of msg.states) {
@@ -62,7 +66,7 @@ function handle(msg) {
     if (S.samples.length > MAX_SAMPLES) S.samples.splice(0, S.samples.length - MAX_SAMPLES);
     if (msg.events.length) { S.events.push(...msg.events); renderEvents(false); }
     S.link = msg.link;
-    S.dirty = true;
+    redraw();
   } else if (msg.type === "reply") {
     const e = $("reply");
     e.textContent = `${msg.cmd}: ${msg.ok ? "ok" : "refused"}: ${msg.message}`;
@@ -159,9 +163,19 @@ function fitCanvas(c) {
   return [g, c._w, c._h];
 }
 
+const MAX_DRAWN = 600;  // points per line drawn: a canvas is ~560 px wide
+function recent(keep) {  // the samples of the last WINDOW_S that pass keep(s), at most ~MAX_DRAWN (the newest always)
+  const sam = S.samples, n = sam.length; if (!n) return [];
+  const tBeg = sam[n - 1].t_us / 1e6 - WINDOW_S;
+  let i0 = n - 1; while (i0 > 0 && sam[i0 - 1].t_us / 1e6 >= tBeg) i0--;
+  const step = Math.max(1, Math.ceil((n - i0) / MAX_DRAWN)), out = [];
+  for (let i = n - 1; i >= i0; i -= step) if (!keep || keep(sam[i])) out.push(sam[i]);
+  return out.reverse();
+}
+
 function view(canvasId, ax, bx) {  // ax, bx: keys of the horizontal and vertical axis (x/y/z)
   const c = $(canvasId); const [g, W, H] = fitCanvas(c);
-  const pts = [], sam = S.samples.filter((s) => s.load_x_m != null);
+  const pts = [], sam = recent((s) => s.load_x_m != null);
   const P = (s, who) => ({ x: s[who + "_x_m"], y: s[who + "_y_m"], z: s[who + "_z_m"] });
   for (const s of sam) { pts.push(P(s, "load"), P(s, "quad")); }
   const route = (S.route && S.route.route) || [];
@@ -169,8 +183,8 @@ function view(canvasId, ax, bx) {  // ax, bx: keys of the horizontal and vertica
   const landing = S.route && S.route.landing ? { x: S.route.landing[0], y: S.route.landing[1], z: S.route.landing[2] } : null;
   if (landing) pts.push(landing);
   if (!pts.length) { g.fillStyle = "#999"; g.fillText("no flight data yet", 10, 20); return; }
-  let a0 = Math.min(...pts.map((p) => p[ax])), a1 = Math.max(...pts.map((p) => p[ax]));
-  let b0 = Math.min(...pts.map((p) => p[bx])), b1 = Math.max(...pts.map((p) => p[bx]));
+  let a0 = Infinity, a1 = -Infinity, b0 = Infinity, b1 = -Infinity;
+  for (const p of pts) { a0 = Math.min(a0, p[ax]); a1 = Math.max(a1, p[ax]); b0 = Math.min(b0, p[bx]); b1 = Math.max(b1, p[bx]); }
   const pad = 0.5; a0 -= pad; a1 += pad; b0 -= pad; b1 += pad;
   const k = Math.min((W - 20) / (a1 - a0), (H - 20) / (b1 - b0));
   const X = (p) => 10 + (p[ax] - a0) * k, Y = (p) => H - 10 - (p[bx] - b0) * k;
@@ -202,7 +216,7 @@ function view(canvasId, ax, bx) {  // ax, bx: keys of the horizontal and vertica
 
 function chart(id, series, y0, y1) {
   const c = $(id); const [g, W, H] = fitCanvas(c);
-  const sam = S.samples; if (!sam.length) return;
+  const sam = recent(); if (!sam.length) return;
   const tEnd = sam[sam.length - 1].t_us / 1e6, tBeg = tEnd - WINDOW_S;
   let lo = y0, hi = y1;
   for (const [key] of series) for (const s of sam) { const v = typeof key === "function" ? key(s) : s[key]; if (v != null && isFinite(v)) { lo = Math.min(lo ?? v, v); hi = Math.max(hi ?? v, v); } }
@@ -257,17 +271,24 @@ function renderEvents(reset) {
   ol.parentElement.scrollTop = ol.parentElement.scrollHeight;
 }
 
+let lastDraw = -1e9, drawTimer = 0;
 function frame() {
-  if (S.dirty) {
-    S.dirty = false;
-    renderNumbers(); updateButtons();
-    view("top", "x", "y"); view("side", "x", "z"); timeline();
-    chart("c-mass", [["mass_true_kg", "#222"], ["mass_est_kg", "#1f6fd1"]], 0);
-    chart("c-force", [["thrust_n", "#7b3fbf"], ["tension_n", "#d2691e"]], 0);
-    chart("c-angle", [[angleDeg, "#333"]], 0);
-  }
-  requestAnimationFrame(frame);
+  if (!S.dirty) return;
+  S.dirty = false; lastDraw = performance.now();
+  renderNumbers(); updateButtons();
+  view("top", "x", "y"); view("side", "x", "z"); timeline();
+  chart("c-mass", [["mass_true_kg", "#222"], ["mass_est_kg", "#1f6fd1"]], 0);
+  chart("c-force", [["thrust_n", "#7b3fbf"], ["tension_n", "#d2691e"]], 0);
+  chart("c-angle", [[angleDeg, "#333"]], 0);
 }
-setInterval(() => { S.dirty = true; }, 500);  // the ages move on without samples
+// one frame per change, at most every REDRAW_MS; nothing runs while nothing changes (a
+// requestAnimationFrame loop alone cost headless Chromium 7 % of a core, docs/webmonitor.md)
+function redraw() {
+  S.dirty = true;
+  if (drawTimer) return;
+  drawTimer = setTimeout(() => { drawTimer = 0; requestAnimationFrame(frame); },
+    Math.max(0, REDRAW_MS - (performance.now() - lastDraw)));
+}
+setInterval(redraw, 500);  // the ages move on without samples
 connect();
-requestAnimationFrame(frame);
+redraw();
