@@ -33,13 +33,12 @@ import time
 from pathlib import Path
 from typing import Any
 
-from longline.base.priority import lower_this_thread, lower_threads
+from longline.base.priority import BACKGROUND_NICE, lower_this_thread, lower_threads
 from longline.base.zenoh_config import ZenohConfigError, describe_open_failure, zenoh_config
 
 #: niceness added to every thread of the companion but the control loop's: zenoh's runtime, its
-#: callbacks and the two writer threads (docs/webmonitor.md "Cost": a watcher of the telemetry
-#: made zenoh send what it had dropped, on the companion's cores)
-TELEMETRY_NICE = 10
+#: callbacks and the two writer threads (docs/webmonitor.md "Cost")
+TELEMETRY_NICE = BACKGROUND_NICE
 SCHEMA_STATE = "longline.state/1"
 SCHEMA_EVENT = "longline.event/1"
 SCHEMA_REPLY = "longline.reply/1"

@@ -416,7 +416,7 @@ class Companion(ManyFlights, CommandsMixin, BusyMixin, FlightEndMixin):
         # leave the vehicle flying the at-rest setpoint until the retry's ack comes back)
         in_mode = (pc is not None and pc.result == M.MAV_RESULT_ACCEPTED) or \
             view.custom_mode == self.profile.offboard_custom_mode
-        if not in_mode and (pc is None or (pc.result is not None and pc.result != M.MAV_RESULT_ACCEPTED)):
+        if not in_mode and (pc is None or pc.result is not None):  # none sent, or refused: (again)
             self.link.command(M.MAV_CMD_DO_SET_MODE, 1 | 128, *self.profile.offboard_mode)
         elif in_mode and self.ap is not None:
             self.phase = "calibrating"  # the thrust scale from a hover of the quad alone, then t = 0

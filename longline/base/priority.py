@@ -17,6 +17,9 @@ import threading
 from typing import Iterable
 
 MAX_NICE = 19
+#: how much nicer than the control loop the work that must never delay it runs: the web monitor
+#: (``longline monitor --web --nice``), the companion's zenoh and writer threads
+BACKGROUND_NICE = 10
 
 
 def _thread_ids() -> list[int]:
@@ -36,13 +39,16 @@ def set_thread_nice(tid: int, nice: int) -> bool:
         return False
 
 
+def _main_nice() -> int:
+    return os.getpriority(os.PRIO_PROCESS, threading.main_thread().native_id or os.getpid())
+
+
 def lower_threads(by: int, keep: Iterable[int] = ()) -> int:
     """Every thread of this process but those in ``keep`` (native ids) to the main thread's
     niceness + ``by``; returns how many were set. ``by`` 0 changes nothing."""
     if by <= 0:
         return 0
-    base = os.getpriority(os.PRIO_PROCESS, threading.main_thread().native_id or os.getpid())
-    keep = set(keep)
+    base, keep = _main_nice(), set(keep)
     return sum(set_thread_nice(tid, base + by) for tid in _thread_ids() if tid not in keep)
 
 
@@ -50,8 +56,7 @@ def lower_this_thread(by: int) -> None:
     """The calling thread to the main thread's niceness + ``by`` (a thread that starts after
     :func:`lower_threads` ran, from a thread that kept its priority)."""
     if by > 0:
-        base = os.getpriority(os.PRIO_PROCESS, threading.main_thread().native_id or os.getpid())
-        set_thread_nice(threading.get_native_id(), base + by)
+        set_thread_nice(threading.get_native_id(), _main_nice() + by)
 
 
-__all__ = ["lower_threads", "lower_this_thread", "set_thread_nice"]
+__all__ = ["BACKGROUND_NICE", "lower_threads", "lower_this_thread", "set_thread_nice"]

@@ -10,10 +10,11 @@ from typing import Optional
 import typer
 from rich.markup import escape
 
+from longline.base.priority import BACKGROUND_NICE
 from longline.cli.common import EXIT_BAD_INPUT, err
 
 
-def serve(vehicle: str, zargs: dict, host: str, port: int, duration_s: Optional[float], nice: int = 10) -> None:
+def serve(vehicle: str, zargs: dict, host: str, port: int, duration_s: Optional[float], nice: int = BACKGROUND_NICE) -> None:
     """Serve the page until Ctrl-C / SIGTERM (or ``duration_s``); every vehicle on the bus is in
     the picker, ``vehicle`` preselected (``?vehicle=``). A port that cannot be bound exits 2."""
     try:

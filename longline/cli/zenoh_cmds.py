@@ -12,6 +12,7 @@ from typing import Annotated, Optional
 import typer
 from rich.markup import escape
 
+from longline.base.priority import BACKGROUND_NICE
 from longline.cli.common import (EXIT_BAD_INPUT, EXIT_FLIGHT_FAILED, EXIT_NO_VEHICLE, EXIT_OK,
                                  ZenohConfig, ZenohCredentials, ZenohEndpoint, _load_for_mavlink, _zenoh_args, err, out)
 
@@ -133,7 +134,7 @@ def monitor(
     web: Annotated[bool, typer.Option("--web", help="serve the live web monitor instead (docs/webmonitor.md): every vehicle on the bus, --vehicle preselected; the buttons go through the router's access control")] = False,
     port: Annotated[int, typer.Option(min=1, max=65535, help="--web: the page's TCP port")] = 8765,
     host: Annotated[str, typer.Option(help="--web: listen on this address (the page has no login of its own: keep 127.0.0.1)")] = "127.0.0.1",
-    nice: Annotated[int, typer.Option(min=0, max=19, help="--web: run the monitor this much nicer than normal (0: not at all), so a companion on the same cores keeps the CPU (docs/webmonitor.md, Cost)")] = 10,
+    nice: Annotated[int, typer.Option(min=0, max=19, help="--web: run the monitor this much nicer than normal (0: not at all), so a companion on the same cores keeps the CPU (docs/webmonitor.md, Cost)")] = BACKGROUND_NICE,
 ) -> None:
     """Live dashboard of a vehicle: phase, mode, location, load and quad, mass estimate vs true,
     cable tension and angle, load error, link health, the last events (fits 80x24; Ctrl-C to

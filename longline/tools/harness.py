@@ -109,6 +109,7 @@ def _default_sigint() -> None:
     """In a child, before exec: SIGINT back to its default disposition."""
     _signal.signal(_signal.SIGINT, _signal.SIG_DFL)
 
+
 class Proc:
     """A child process with its output (stdout and stderr) in a log file."""
 

@@ -3,9 +3,10 @@
 Flies the same real-time flight (plant ``--clock realtime``, companion ``--exit-when-done``,
 both clients of a ``longline router``) once per watcher, ``--runs`` rounds alternating: without
 a web monitor (``none``), with the web monitor alone (``monitor``: a subscriber, no page), and
-with a web monitor process plus a headless Chromium page on it (``page``) (Debian's
-chromium and chromium-driver, selenium), both at ``--nice`` (in the field the browser runs on
-the ground station, not on the companion's cores; here it shares them), and prints the companion's own counters from its
+with a web monitor process plus a headless Chromium page on it (``page``: Debian's chromium
+and chromium-driver, selenium). Monitor and browser run at ``--nice``, or the browser under
+``SCHED_IDLE`` with ``--browser-idle`` (in the field the browser runs on the ground station,
+not on the companion's cores; here it shares them). Prints the companion's own counters from its
 ``summary.json``: ``deadline_misses`` of ``control_periods``. A number to compare side by
 side on one machine, never asserted (docs/webmonitor.md, "Cost").
 """
@@ -19,6 +20,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
+from longline.base.priority import BACKGROUND_NICE
 from longline.tools.harness import PlantProcess, Proc, free_tcp_port, start_router, wait_until
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -63,7 +65,8 @@ def tree_cpu_s(roots: list[int]) -> float:
 WATCHERS = ("none", "monitor", "page")
 
 
-def fly(work: Path, mission: Path, watcher: str, tag: str, nice: int = 10, browser_idle: bool = False) -> dict:
+def fly(work: Path, mission: Path, watcher: str, tag: str, nice: int = BACKGROUND_NICE,
+        browser_idle: bool = False) -> dict:
     from companion.node.main import plant_config_for
     from mission.schema import load_mission
 
@@ -127,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--watchers", default="none,page",
                     help=f"comma-separated, flown in this order each round: {', '.join(WATCHERS)} (default none,page)")
     ap.add_argument("--workdir", type=Path, help="keep the processes' logs here (default: a temporary folder)")
-    ap.add_argument("--nice", type=int, default=10, choices=range(0, 20), metavar="0-19",
+    ap.add_argument("--nice", type=int, default=BACKGROUND_NICE, choices=range(0, 20), metavar="0-19",
                     help="niceness of the web monitor and of the browser (default 10, the monitor's own; "
                          "0: both at the companion's priority)")
     ap.add_argument("--browser-idle", action="store_true",

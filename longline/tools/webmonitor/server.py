@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from companion.automaton import LOCATION_NAMES
-from longline.base.priority import lower_threads
+from longline.base.priority import BACKGROUND_NICE, lower_threads
 
 STATIC = Path(__file__).resolve().parent / "static"
 PUSH_HZ = 10.0  # the page redraws at 10 Hz (static/app.js REDRAW_MS)
@@ -45,7 +45,7 @@ QUERY_TIMEOUT_S = 10.0
 COMMANDS = ("start", "release-load", "land", "abort")
 #: Niceness the monitor adds to itself by default: the page is presentation, the companion's loop
 #: on the same cores must win the CPU (docs/webmonitor.md, "Cost").
-NICE = 10
+NICE = BACKGROUND_NICE
 MIN_FLYABLE_LOAD_KG = 0.05  # what the companion keeps (companion.node.flight): "release all" drops the rest
 
 
