@@ -90,7 +90,8 @@ class FlightEndMixin:
 
     def _record_extra(self) -> dict[str, Any]:
         extra = {"harness": "mavlink", "deadline_misses": self.deadline_misses,
-                 "control_periods": self.ctrl_periods, "reason": self.reason or None}
+                 "control_periods": self.ctrl_periods, "reason": self.reason or None,
+                 "loop_priority": getattr(self, "loop_priority", None)}
         if self._overrun is not None:  # this flight's own counts (lifecycle.OverrunMonitor)
             extra.update(self._overrun.figures())
         if getattr(self, "_cpu0", None) is not None:

@@ -18,11 +18,18 @@ def run_companion(mavlink_url: str, vehicle: str, profile: str, mission: Mission
                   out_dir: Path | None, exit_when_done: bool, zenoh_args: dict[str, Any] | None,
                   rate_hz: float | None = None, load_source: str = "odometry",
                   load_rate_hz: float | None = None, load_key: str | None = None,
-                  signing_key: bytes | None = None, set_params: bool = False) -> dict | None:
+                  signing_key: bytes | None = None, set_params: bool = False,
+                  rt_priority: int = 0) -> dict | None:
     """``set_params``: the companion may set the ArduPilot parameters it needs (GUID_OPTIONS bit
     3); also ``LONGLINE_SET_PARAMS=1``. An ArduPilot refusal (GUID_OPTIONS, no payload) raises
-    ``RequestError`` once the process has ended (exit 2 from the CLI)."""
+    ``RequestError`` once the process has ended (exit 2 from the CLI). ``rt_priority`` (1-99):
+    the control loop (this, the main thread) under ``SCHED_FIFO``; refused, the flight goes on
+    at normal priority with a warning, and summary.json's ``loop_priority`` says which it ran
+    at (``longline.base.priority``, docs/performance.md "Real-time priority")."""
+    from longline.base.priority import freeze_heap, realtime_this_thread, this_thread_policy
+
     warm_up(mission)
+    freeze_heap()  # what the imports and the warm-up made, out of every later collection
     # ArduPilot's GCS failsafe counts heartbeats of MAV_GCS_SYSID (255) only (docs/ardupilot.md)
     link = MavlinkLink(mavlink_url, load_source=load_source, signing_key=signing_key,
                        source_system=255 if profile == "ardupilot" else 1)
@@ -45,6 +52,10 @@ def run_companion(mavlink_url: str, vehicle: str, profile: str, mission: Mission
             mission_for_mavlink(mission)
             comp.requests.put(_req("mission", mission))
         comp.autostart = autostart
+        why = realtime_this_thread(rt_priority)  # after the threads above: they stay SCHED_OTHER
+        comp.loop_priority = this_thread_policy()
+        if why is not None:
+            comp.event("warning", f"--rt-priority {rt_priority}: {why}; the control loop runs at normal priority")
         result = comp.run()
         if comp.ap is not None and comp.ap.refused is not None and comp.status == "refused":
             raise RequestError(comp.ap.refused)
@@ -114,13 +125,14 @@ def plant_config_for(m: Mission) -> dict:
 
 
 def fly(mission_path: Path, m: Mission, out: Path, realtime: bool, port: int, vehicle: str,
-        signing_key_file: Path | None = None) -> dict | None:
+        signing_key_file: Path | None = None, rt_priority: int = 0) -> dict | None:
     """Plant and companion as separate processes on loopback; returns the companion's summary.
 
     The children run with ``python -P`` so that a ``mission/`` folder in the working directory
     (e.g. a copy of the examples) cannot shadow the installed ``mission`` package. A signing
     key reaches them through the environment, never their command line: ``signing_key_file``
-    as ``LONGLINE_MAVLINK_KEY_FILE``, else whatever key variable this process has."""
+    as ``LONGLINE_MAVLINK_KEY_FILE``, else whatever key variable this process has.
+    ``rt_priority``: both loops under ``SCHED_FIFO`` (``--rt-priority``)."""
     from longline.base.signing import ENV_KEY, ENV_KEY_FILE
 
     out.mkdir(parents=True, exist_ok=True)
@@ -130,14 +142,15 @@ def fly(mission_path: Path, m: Mission, out: Path, realtime: bool, port: int, ve
         env.pop(ENV_KEY, None)
         env[ENV_KEY_FILE] = str(Path(signing_key_file).resolve())
     clock = "realtime" if realtime else "lockstep"
+    rt = ["--rt-priority", str(rt_priority)] if rt_priority else []
     plant = subprocess.Popen([sys.executable, "-P", "-m", "longline", "plant", "--mavlink", f"udpin://127.0.0.1:{port}",
                               "--clock", clock, "--config", str(out / "plant-config.json"),
-                              "--tlog", str(out / "plant.tlog"), "--stats", str(out / "plant-stats.json")],
+                              "--tlog", str(out / "plant.tlog"), "--stats", str(out / "plant-stats.json"), *rt],
                              env=env, stdout=open(out / "plant.log", "w"), stderr=subprocess.STDOUT)
     try:
         comp = subprocess.run([sys.executable, "-P", "-m", "longline", "companion", "--mavlink",
                                f"udpout://127.0.0.1:{port}", "--vehicle", vehicle, "--autopilot", "longline",
-                               "--mission", str(mission_path), "--start", "--exit-when-done", "--out", str(out)],
+                               "--mission", str(mission_path), "--start", "--exit-when-done", "--out", str(out), *rt],
                               env=env)
         if comp.returncode not in (0, 1):
             raise RuntimeError(f"companion exited with {comp.returncode}")

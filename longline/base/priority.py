@@ -8,15 +8,25 @@ process (``/proc/self/task``), or of one thread, to the main thread's niceness p
 a privilege; lowering one never does.
 Used by the web monitor (the whole process) and the companion (every thread but the control
 loop's), docs/webmonitor.md "Cost".
+
+A real-time priority (``--rt-priority``, :func:`realtime_this_thread`) is the step beyond: the
+control loop (and the plant's physics loop, which stands in for the autopilot's own hardware)
+under ``SCHED_FIFO``, as PX4 and ArduPilot run their loops on Linux boards, so that no ordinary
+process (a browser beside the companion, a compiler) can take the core from it while it has work.
+A thread inherits its creator's policy, so every thread lowered here is also put back under
+``SCHED_OTHER``: only the loop that asked for it runs real-time.
 """
 
 from __future__ import annotations
 
+import gc
 import os
 import threading
 from typing import Iterable
 
 MAX_NICE = 19
+#: the highest ``SCHED_FIFO`` priority Linux offers (``sched_get_priority_max``)
+MAX_RT_PRIORITY = 99
 #: how much nicer than the control loop the work that must never delay it runs: the web monitor
 #: (``longline monitor --web --nice``), the companion's zenoh and writer threads
 BACKGROUND_NICE = 10
@@ -30,13 +40,61 @@ def _thread_ids() -> list[int]:
 
 
 def set_thread_nice(tid: int, nice: int) -> bool:
-    """Set thread ``tid``'s niceness to ``nice`` (clamped to 19); False when it cannot be set
-    (the thread has ended, or raising it back needs a privilege this process lacks)."""
+    """Set thread ``tid``'s niceness to ``nice`` (clamped to 19), under ``SCHED_OTHER`` (a thread
+    started by a real-time loop inherits ``SCHED_FIFO``, on which niceness has no effect); False
+    when it cannot be set (the thread has ended, or raising it back needs a privilege this
+    process lacks)."""
     try:
+        if hasattr(os, "sched_getscheduler") and os.sched_getscheduler(tid) in _RT_POLICIES:
+            os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
         os.setpriority(os.PRIO_PROCESS, tid, min(MAX_NICE, nice))
         return True
     except (ProcessLookupError, PermissionError):
         return False
+
+
+_RT_POLICIES = tuple(getattr(os, n) for n in ("SCHED_FIFO", "SCHED_RR") if hasattr(os, n))
+
+
+def realtime_this_thread(priority: int) -> str | None:
+    """The calling thread under ``SCHED_FIFO`` at ``priority`` (1-99); 0 changes nothing.
+
+    Returns None when granted (or not asked), else why not, in words a user can act on: the
+    caller reports it and runs on at its normal priority (a flight is not refused for it)."""
+    if priority <= 0:
+        return None
+    if not 1 <= priority <= MAX_RT_PRIORITY:
+        raise ValueError(f"real-time priority {priority}: must be 1-{MAX_RT_PRIORITY} (0: off)")
+    if not hasattr(os, "sched_setscheduler"):
+        return "this system has no SCHED_FIFO (Linux only)"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))  # 0: the calling thread
+        return None
+    except PermissionError:
+        return ("SCHED_FIFO refused: needs root, CAP_SYS_NICE (docker: cap_add SYS_NICE) or an "
+                "rtprio limit (ulimit -r), and a real-time budget in its cgroup")
+    except OSError as e:
+        return f"SCHED_FIFO refused: {e.strerror or e}"
+
+
+def this_thread_policy() -> str:
+    """``fifo N``, ``rr N`` or ``other`` (nice N): what the calling thread runs under now."""
+    if hasattr(os, "sched_getscheduler"):
+        pol = os.sched_getscheduler(0)
+        if pol in _RT_POLICIES:
+            return f"{'fifo' if pol == getattr(os, 'SCHED_FIFO', None) else 'rr'} {os.sched_getparam(0).sched_priority}"
+    return f"other (nice {os.getpriority(os.PRIO_PROCESS, threading.get_native_id())})"
+
+
+def freeze_heap() -> int:
+    """Collect, then move every object alive now out of the garbage collector's sight
+    (``gc.freeze``): a loop that starts after its imports and warm-up never pays for a full
+    collection of them. In the companion, ~160 000 objects (numba's dispatchers, pydantic,
+    pymavlink's tables) took 60 ms to collect at rest and 25-135 ms in a flight's first seconds,
+    6-30 control periods. Returns how many objects were frozen."""
+    gc.collect()
+    gc.freeze()
+    return gc.get_freeze_count()
 
 
 def _main_nice() -> int:
@@ -59,4 +117,5 @@ def lower_this_thread(by: int) -> None:
         set_thread_nice(threading.get_native_id(), _main_nice() + by)
 
 
-__all__ = ["BACKGROUND_NICE", "lower_threads", "lower_this_thread", "set_thread_nice"]
+__all__ = ["BACKGROUND_NICE", "MAX_RT_PRIORITY", "freeze_heap", "lower_threads", "lower_this_thread", "realtime_this_thread",
+           "set_thread_nice", "this_thread_policy"]

@@ -53,6 +53,11 @@ def _out_dir(path: Path) -> Path:
     return path
 
 
+RtPriority = Annotated[int, typer.Option(
+    "--rt-priority", min=0, max=99, help="run the control loop under SCHED_FIFO at this priority (1-99; 0: off), "
+    "as autopilots run theirs: nothing else on the cores can delay it. Needs root or CAP_SYS_NICE; refused, "
+    "it warns and runs at normal priority. docs/performance.md \"Real-time priority\"")]
+
 SigningKeyFile = Annotated[Optional[Path], typer.Option(
     "--signing-key-file", help="MAVLink 2 signing: a file of 64 hex characters, mode 600 (`longline keygen`); "
     "default: env LONGLINE_MAVLINK_KEY_FILE or LONGLINE_MAVLINK_KEY. Never a key on the command line. docs/security.md")]

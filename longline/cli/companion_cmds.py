@@ -11,7 +11,7 @@ from typing import Annotated, Optional
 import typer
 from rich.markup import escape
 
-from longline.cli.common import (EXIT_BAD_INPUT, EXIT_FLIGHT_FAILED, EXIT_OK,
+from longline.cli.common import (EXIT_BAD_INPUT, EXIT_FLIGHT_FAILED, EXIT_OK, RtPriority,
                                  SigningKeyFile, ZenohConfig, ZenohCredentials, ZenohEndpoint, _load,
                                  _load_for_mavlink, _out_dir, _signing_key, _zenoh_args, err, out)
 
@@ -46,6 +46,7 @@ def companion(
     load_key: Annotated[Optional[str], typer.Option(help="zenoh load source key (default longline/<vehicle>/load)")] = None,
     signing_key_file: SigningKeyFile = None,
     set_params: Annotated[bool, typer.Option("--set-params", help="ardupilot: set the parameters the companion needs (GUID_OPTIONS bit 3, thrust as thrust) instead of refusing to fly without them (docs/ardupilot.md)")] = False,
+    rt_priority: RtPriority = 0,
 ) -> None:
     """Run the companion: fly missions against a MAVLink autopilot; Zenoh for telemetry and commands."""
     from companion.node.flight import RequestError
@@ -72,7 +73,7 @@ def companion(
         result = run_companion(mavlink, vehicle, autopilot.value, m, start, out_dir, exit_when_done, zargs,
                                rate_hz=rate_hz, load_source=load_source.value, load_rate_hz=load_rate_hz,
                                load_key=load_key, signing_key=key.secret if key is not None else None,
-                               set_params=set_params)
+                               set_params=set_params, rt_priority=rt_priority)
     except RequestError as e:
         err.print(f"[red]error:[/red] {escape(str(e))}")
         raise typer.Exit(EXIT_BAD_INPUT) from None
@@ -88,6 +89,7 @@ def fly(
     port: Annotated[int, typer.Option(min=0, max=65535, help="loopback UDP port of the MAVLink link (0: a free one)")] = 0,
     vehicle: Annotated[Optional[str], typer.Option(help="vehicle name on Zenoh (default: fly-PORT)")] = None,
     signing_key_file: SigningKeyFile = None,
+    rt_priority: RtPriority = 0,
 ) -> None:
     """Fly a mission end to end: the plant and the companion as separate processes (MAVLink on
     loopback, Zenoh in peer mode), lockstep by default. With a signing key both sign and verify
@@ -107,7 +109,8 @@ def fly(
         err.print("[red]error:[/red] --port: use 0 or 1024..65535")
         raise typer.Exit(EXIT_BAD_INPUT)
     t0 = time.perf_counter()
-    s = do_fly(mission, m, out_dir, realtime, port, vehicle or f"fly-{port}", signing_key_file=signing_key_file)
+    s = do_fly(mission, m, out_dir, realtime, port, vehicle or f"fly-{port}", signing_key_file=signing_key_file,
+              rt_priority=rt_priority)
     if s is None:
         err.print("[red]error:[/red] the flight produced no summary (see plant.log)")
         raise typer.Exit(EXIT_FLIGHT_FAILED)

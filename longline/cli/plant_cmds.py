@@ -9,7 +9,7 @@ from typing import Annotated, Optional
 import typer
 from rich.markup import escape
 
-from longline.cli.common import (EXIT_BAD_INPUT, SigningKeyFile, _signing_key, err)
+from longline.cli.common import (EXIT_BAD_INPUT, RtPriority, SigningKeyFile, _signing_key, err)
 
 
 def plant(
@@ -23,6 +23,7 @@ def plant(
     stats: Annotated[Optional[Path], typer.Option(help="write counters and events as JSON on exit")] = None,
     signing_key_file: SigningKeyFile = None,
     model: Annotated[Optional[str], typer.Option(help="plant model: paper | realistic (overrides the config's realism.model; docs/plant-realistic.md)")] = None,
+    rt_priority: RtPriority = 0,
 ) -> None:
     """Run the SITL plant: a MAVLink 2 vehicle (PX4-like) flying the paper's physics (or the realistic model)."""
     from sitl_plant.server.config import load_plant_config
@@ -39,4 +40,11 @@ def plant(
     except (ValueError, UrlError, OSError) as e:
         err.print(f"[red]error:[/red] {escape(str(e))}")
         raise typer.Exit(EXIT_BAD_INPUT) from None
+    from longline.base.priority import freeze_heap, realtime_this_thread
+
+    freeze_heap()  # the model, its tables and numba out of every later collection
+
+    why = realtime_this_thread(rt_priority)  # the physics loop: a stand-in for the autopilot's own board
+    if why is not None:
+        err.print(f"[yellow]warning:[/yellow] --rt-priority {rt_priority}: {escape(why)}; the plant runs at normal priority")
     server.run()

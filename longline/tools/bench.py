@@ -5,7 +5,7 @@ and interpreted (the same source with numba disabled, in a child process), the r
 factor of the paper mission at 1 kHz physics, the wall time of the paper-mass sweep, and the
 cost of MAVLink signing per frame (pack, verify, parse; docs/security.md), and the SITL stack
 over MAVLink (``stack``): the lockstep real-time factor, the realtime loop's late periods and
-setpoint age (docs/performance.md).
+setpoint age, at normal priority and under ``SCHED_FIFO`` (``--rt-priority``; docs/performance.md).
 Figures are best-of-N to damp the noise of a shared machine; ratios are taken within one run.
 """
 
@@ -172,17 +172,24 @@ def signing_costs(n: int, repeat: int = 5) -> dict[str, float]:
     }
 
 
-def stack(realtime: bool, mission: str = "paper-mass") -> dict[str, Any]:
+#: the SCHED_FIFO priority of the bench's second real-time flight (``--rt-priority``)
+BENCH_RT_PRIORITY = 50
+
+
+def stack(realtime: bool, mission: str = "paper-mass", rt_priority: int = 0) -> dict[str, Any]:
     """One ``longline fly`` of an example mission (plant and companion as processes on loopback
     UDP): lockstep — its real-time factor (vehicle seconds per wall second over the flight) and
     the CPU seconds both processes spent per flown second; realtime — the fraction of late
     control periods and the setpoint age (the plant's wall time from sending a load state to
-    receiving the setpoint that answers it), docs/performance.md."""
-    mode = "realtime" if realtime else "lockstep"
+    receiving the setpoint that answers it), docs/performance.md. ``rt_priority``: both loops
+    under ``SCHED_FIFO`` (figures named ``realtime_fifo_*``; ``*_loop_priority`` says whether it
+    was granted)."""
+    mode = ("realtime" if realtime else "lockstep") + ("_fifo" if rt_priority else "")
     with tempfile.TemporaryDirectory() as d:
         # the CLI in a child process: the flight's own output stays out of this one's (--json)
         subprocess.run([sys.executable, "-P", "-m", "longline", "fly", str(EXAMPLES / f"{mission}.yaml"), "--out", d]
-                       + (["--realtime"] if realtime else []), capture_output=True, text=True)
+                       + (["--realtime"] if realtime else [])
+                       + (["--rt-priority", str(rt_priority)] if rt_priority else []), capture_output=True, text=True)
         s, ps = {}, {}
         for name, into in (("summary.json", s), ("plant-stats.json", ps)):
             try:
@@ -199,6 +206,7 @@ def stack(realtime: bool, mission: str = "paper-mass") -> dict[str, Any]:
         f"{mode}_setpoint_age_ms_p99": None if ps.get("setpoint_age_us_p99") is None else ps["setpoint_age_us_p99"] / 1e3,
         f"{mode}_cpu_s_per_sim_s": (sum(cpu) / flown) if None not in cpu and flown else None,
         f"{mode}_load_avg_1min": os.getloadavg()[0],
+        f"{mode}_loop_priority": s.get("loop_priority"),
     }
     return res
 
@@ -214,6 +222,7 @@ def run(quick: bool = False) -> dict[str, Any]:
     res.update(mission_rtf(1 if quick else 3))
     res.update(sweep_wall())
     res.update(stack(realtime=False))
-    if not quick:
+    if not quick:  # the real-time flight at normal priority, then with both loops under SCHED_FIFO
         res.update(stack(realtime=True))
+        res.update(stack(realtime=True, rt_priority=BENCH_RT_PRIORITY))
     return res

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from longline.base.priority import lower_this_thread, lower_threads
+from longline.base.priority import lower_this_thread, lower_threads, realtime_this_thread, this_thread_policy
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux /proc")
 
@@ -76,3 +76,47 @@ def test_lower_this_thread_lowers_only_the_caller():
     assert got == min(19, base + 2)
     assert nice_of(main) == base
     assert os.getpriority(os.PRIO_PROCESS, main) == base
+
+
+def policy_of(tid: int) -> int:
+    return int(Path(f"/proc/self/task/{tid}/stat").read_text().rsplit(")", 1)[1].split()[38])
+
+
+def test_realtime_this_thread_is_fifo_for_the_caller_only_and_lowered_threads_leave_it():
+    """``--rt-priority``: the caller under SCHED_FIFO (or a reason why not); a thread it starts
+    inherits FIFO, and ``lower_threads`` puts that one back under SCHED_OTHER at its niceness."""
+    main = threading.main_thread().native_id
+    base = nice_of(main)
+
+    def body():
+        why = realtime_this_thread(20)
+        me = threading.get_native_id()
+        seen = {"why": why, "policy": this_thread_policy(), "self": policy_of(me)}
+        if why is None:  # the child inherits FIFO; lowering it puts it back under SCHED_OTHER
+            child_policy, go, t = run_in_thread(lambda: (policy_of(threading.get_native_id()),
+                                                         lower_this_thread(4),
+                                                         policy_of(threading.get_native_id()),
+                                                         nice_of(threading.get_native_id())))
+            go.set()
+            t.join()
+            seen["child"] = child_policy
+        return seen
+
+    seen, go, t = run_in_thread(body)
+    go.set()
+    t.join()
+    assert policy_of(main) == os.SCHED_OTHER, "the caller's thread only"
+    if seen["why"] is not None:  # no privilege here: a reason a user can act on
+        assert "CAP_SYS_NICE" in seen["why"] or "SCHED_FIFO" in seen["why"]
+        assert seen["policy"].startswith("other")
+        return
+    assert seen["self"] == os.SCHED_FIFO and seen["policy"] == "fifo 20"
+    inherited, after, nice = seen["child"][0], seen["child"][2], seen["child"][3]
+    assert inherited == os.SCHED_FIFO and after == os.SCHED_OTHER and nice == min(19, base + 4)
+
+
+def test_realtime_this_thread_zero_is_off_and_out_of_range_is_refused():
+    assert realtime_this_thread(0) is None
+    assert this_thread_policy().startswith("other")
+    with pytest.raises(ValueError, match="1-99"):
+        realtime_this_thread(100)

@@ -84,7 +84,8 @@ def test_fly_lockstep_lands_and_agrees_with_the_in_process_simulator(tmp_path):
     t0 = time.monotonic()
     errf = open(tmp_path / "fly.log", "w")
     p = subprocess.Popen([PY, "-P", "-m", "longline", "fly", str(path), "--out", str(out),
-                          "--port", str(free_udp_port())], stdout=errf, stderr=subprocess.STDOUT, env=ENV, cwd=ROOT)
+                          "--port", str(free_udp_port()), "--rt-priority", "10"],
+                         stdout=errf, stderr=subprocess.STDOUT, env=ENV, cwd=ROOT)
     try:
         m = load_mission(path)
         r = sim.run(m)  # meanwhile, in process
@@ -103,6 +104,9 @@ def test_fly_lockstep_lands_and_agrees_with_the_in_process_simulator(tmp_path):
     print(f"\nlongline fly paper-mass: {wall:.1f} s wall for {s['sim_time_s']:.1f} s simulated; "
           f"settle {s['mass_settle_s']} (sim {ref['mass_settle_s']}), landing error {s['landing_error_m']:.4f} m")
     assert s["status"] == "completed" and s["stable"]
+    # --rt-priority: the loop ran under SCHED_FIFO, or (no privilege here) said why it did not
+    assert s["loop_priority"] == "fifo 10" or (s["loop_priority"].startswith("other") and
+                                               "--rt-priority 10: SCHED_FIFO refused" in log_text), s["loop_priority"]
     assert s["landing_error_m"] < 0.02
     assert s["locations_visited"] == ref["locations_visited"] == [1, 2, 4, 5, 6, 7, 8]
     assert len(s["mass_settle_s"]) == len(ref["mass_settle_s"]) == 2

@@ -66,7 +66,7 @@ WATCHERS = ("none", "monitor", "page")
 
 
 def fly(work: Path, mission: Path, watcher: str, tag: str, nice: int = BACKGROUND_NICE,
-        browser_idle: bool = False) -> dict:
+        browser_idle: bool = False, rt_priority: int = 0) -> dict:
     from companion.node.main import plant_config_for
     from mission.schema import load_mission
 
@@ -75,7 +75,8 @@ def fly(work: Path, mission: Path, watcher: str, tag: str, nice: int = BACKGROUN
     ep = router.endpoint  # type: ignore[attr-defined]
     cfg = work / "plant.json"
     cfg.write_text(json.dumps(plant_config_for(load_mission(mission))))
-    plant = PlantProcess(work, "realtime", ["--config", str(cfg)])
+    rt = ["--rt-priority", str(rt_priority)] if rt_priority else []
+    plant = PlantProcess(work, "realtime", ["--config", str(cfg), *rt])
     procs: list[Proc] = []
     driver = None
     try:
@@ -99,7 +100,7 @@ def fly(work: Path, mission: Path, watcher: str, tag: str, nice: int = BACKGROUN
         out = work / "out"
         comp = Proc.longline("companion", ["companion", "--mavlink", f"udpout://127.0.0.1:{plant.port}",
                                            "--vehicle", f"bench-{tag}", "--zenoh", ep, "--mission", str(mission),
-                                           "--start", "--exit-when-done", "--out", str(out)], work / "companion.log")
+                                           "--start", "--exit-when-done", "--out", str(out), *rt], work / "companion.log")
         procs.append(comp)
         load0 = os.getloadavg()[0]
         watch_pids = [p.p.pid for p in procs if p is not comp] + ([driver.service.process.pid] if driver else [])
@@ -111,7 +112,7 @@ def fly(work: Path, mission: Path, watcher: str, tag: str, nice: int = BACKGROUN
         return {"watcher": watcher, "nice": nice if watcher != "none" else None,
                 "browser": ("idle" if browser_idle else f"nice {nice}") if watcher == "page" else None, "deadline_misses": s["deadline_misses"], "control_periods": s["control_periods"],
                 "miss_pct": round(100.0 * s["deadline_misses"] / max(1, s["control_periods"]), 3),
-                "status": s["status"], "page_samples": samples, "companion_cpu_s": s.get("cpu_time_s"),
+                "status": s["status"], "loop_priority": s.get("loop_priority"), "page_samples": samples, "companion_cpu_s": s.get("cpu_time_s"),
                 "watcher_cpu_s": round(watcher_cpu_s, 2) if watch_pids else None, "flight_s": s.get("sim_time_s"),
                 "load_avg_1min": [round(load0, 2), round(os.getloadavg()[0], 2)]}
     finally:
@@ -135,6 +136,8 @@ def main(argv: list[str] | None = None) -> int:
                          "0: both at the companion's priority)")
     ap.add_argument("--browser-idle", action="store_true",
                     help="run the browser under SCHED_IDLE (chrt --idle 0) instead of at --nice")
+    ap.add_argument("--rt-priority", type=int, default=0, choices=range(0, 100), metavar="0-99",
+                    help="plant and companion loops under SCHED_FIFO at this priority (0: off, the default)")
     a = ap.parse_args(argv)
     watchers = [w.strip() for w in a.watchers.split(",") if w.strip()]
     bad = [w for w in watchers if w not in WATCHERS]
@@ -145,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
         d = a.workdir or tmp
         for i in range(a.runs):
             for w in watchers:
-                r = fly(Path(d) / f"{i}-{w}", a.mission, w, f"{i}{w}", a.nice, a.browser_idle)
+                r = fly(Path(d) / f"{i}-{w}", a.mission, w, f"{i}{w}", a.nice, a.browser_idle, a.rt_priority)
                 print(json.dumps(r), flush=True)
                 rows.append(r)
     for w in watchers:
