@@ -40,7 +40,7 @@ from companion.node.flight_outcome import FlightEndMixin
 from companion.node.flights import ManyFlights
 from companion.node.lifecycle import BootWatch, OverrunMonitor
 from companion.node.mavlink_link import M, MavlinkLink
-from companion.node.measure import LoadMeasurement
+from companion.node.measure import CABLE_ESTIMATORS, LoadMeasurement
 from companion.node.mission_download import DEFERRED, AutopilotMission
 from companion.node.profiles import PROFILES, Profile, mode_name
 from companion.node.record import FlightRecorder
@@ -69,10 +69,13 @@ class Companion(ManyFlights, CommandsMixin, BusyMixin, FlightEndMixin):
                  rate_hz: float | None = None, out_dir: Path | None = None,
                  bus: Any = None, exit_when_done: bool = False,
                  log: Callable[[str], None] | None = None, load_rate_hz: float | None = None,
-                 load_key: str | None = None, set_params: bool = False):
+                 load_key: str | None = None, set_params: bool = False, cable_estimator: str = "bridge"):
         self.link = link
         self.vehicle = vehicle
         self.load_rate_hz = load_rate_hz
+        if cable_estimator not in CABLE_ESTIMATORS:
+            raise ValueError(f"cable estimator {cable_estimator!r}: use {' or '.join(CABLE_ESTIMATORS)}")
+        self.cable_estimator = cable_estimator
         self.load_key = load_key or f"longline/{vehicle}/load"
         self.profile: Profile = PROFILES[profile]
         self.rate_hz = rate_hz
@@ -105,7 +108,7 @@ class Companion(ManyFlights, CommandsMixin, BusyMixin, FlightEndMixin):
         self._stop = False
         self.autostart = False  # start the mission as soon as the autopilot is ready
         self._landing_since_us: int | None = None
-        self._meas = LoadMeasurement()  # the law's measurement from the link's reports
+        self._meas = self._new_measurement()  # the law's measurement from the link's reports
         self.link_setup = LinkSetup(link, self.profile, self.event)
         self.load_samples: queue.Queue = queue.Queue()  # Zenoh load source -> control loop
         self._last_sp = None
@@ -331,8 +334,16 @@ class Companion(ManyFlights, CommandsMixin, BusyMixin, FlightEndMixin):
     def _measure(self) -> Measurement | None:
         """The measurement for the latest quad state (``companion.node.measure``)."""
         f = self._last_sp.thrust_n if self._last_sp is not None else 0.0
-        meas = self._meas.measure(self.link, self.mission.companion.model, f)
+        m_hat = self.cst.m_hat if self.cst is not None else self.setup.m_hat0
+        meas = self._meas.measure(self.link, self.mission.companion.model, f, m_hat)
         return meas if self.ap is None else self.ap.measurement(meas, f)
+
+    def _new_measurement(self) -> LoadMeasurement:
+        """A fresh measurement (nothing of an earlier flight or boot), with this process's cable
+        estimator between low-rate load reports, at the flight's control rate."""
+        setup = getattr(self, "setup", None)
+        rate = 1.0 / setup.control_dt_s if setup is not None else 250.0
+        return LoadMeasurement(self.cable_estimator == "ekf", rate)
 
     def _commands_pending(self) -> bool:
         """A command sent less than ``ACK_HOLD_S`` ago is still unanswered: the arming and mode

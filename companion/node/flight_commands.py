@@ -8,7 +8,6 @@ import time
 
 from companion.node import request as rq
 from companion.node.mavlink_link import M
-from companion.node.measure import LoadMeasurement
 from companion.node.request import (
     BUSY,
     Request,
@@ -83,7 +82,7 @@ class CommandsMixin:
         self.t0_us = None
         # nothing of an earlier flight (or of an earlier boot of the autopilot) is carried over
         self.t_ctrl_us = -1
-        self._meas = LoadMeasurement()
+        self._meas = self._new_measurement()
         self._overrun = None
         self.reason = ""
         self.location = 0

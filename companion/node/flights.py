@@ -10,7 +10,6 @@ import sys
 from typing import Any
 
 from companion.node.lifecycle import PlacementError, place_mission
-from companion.node.measure import LoadMeasurement
 from companion.node.request import RequestError
 from longline.base import vec as v
 from mission.compile import control_setup
@@ -76,7 +75,7 @@ class ManyFlights:
         self.link_setup.param_set_sent = False
         self.max_thrust_n = None
         self.t_ctrl_us = -1
-        self._meas = LoadMeasurement()
+        self._meas = self._new_measurement()
         self._last_sp = None
         self.landing_cmd_sent = False
         self.abort_land_at = None

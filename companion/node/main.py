@@ -19,16 +19,17 @@ def run_companion(mavlink_url: str, vehicle: str, profile: str, mission: Mission
                   rate_hz: float | None = None, load_source: str = "odometry",
                   load_rate_hz: float | None = None, load_key: str | None = None,
                   signing_key: bytes | None = None, set_params: bool = False,
-                  rt_priority: int = 0) -> dict | None:
+                  rt_priority: int = 0, cable_estimator: str = "bridge") -> dict | None:
     """``set_params``: the companion may set the ArduPilot parameters it needs (GUID_OPTIONS bit
     3); also ``LONGLINE_SET_PARAMS=1``. An ArduPilot refusal (GUID_OPTIONS, no payload) raises
     ``RequestError`` once the process has ended (exit 2 from the CLI). ``rt_priority`` (1-99):
     the control loop (this, the main thread) under ``SCHED_FIFO``; refused, the flight goes on
     at normal priority with a warning, and summary.json's ``loop_priority`` says which it ran
-    at (``longline.base.priority``, docs/performance.md "Real-time priority")."""
+    at (``longline.base.priority``, docs/performance.md "Session 6"). ``cable_estimator``:
+    between low-rate load reports, ``bridge`` (eq 12 forward) or ``ekf`` (docs/estimator.md)."""
     from longline.base.priority import freeze_heap, realtime_this_thread, this_thread_policy
 
-    warm_up(mission)
+    warm_up(mission, ekf=cable_estimator == "ekf")
     freeze_heap()  # what the imports and the warm-up made, out of every later collection
     # ArduPilot's GCS failsafe counts heartbeats of MAV_GCS_SYSID (255) only (docs/ardupilot.md)
     link = MavlinkLink(mavlink_url, load_source=load_source, signing_key=signing_key,
@@ -40,7 +41,7 @@ def run_companion(mavlink_url: str, vehicle: str, profile: str, mission: Mission
         bus = ZenohBus(vehicle, **zenoh_args)
     comp = Companion(link, vehicle, profile, rate_hz=rate_hz, out_dir=out_dir, bus=bus,
                      exit_when_done=exit_when_done, load_rate_hz=load_rate_hz, load_key=load_key,
-                     set_params=set_params)
+                     set_params=set_params, cable_estimator=cable_estimator)
     if out_dir is not None:  # docs/companion.md "Flight folders"
         where = (f"the flight is written to {out_dir}" if exit_when_done else
                  f"each flight is written to a folder under {out_dir} (index {out_dir / 'flights.csv'})")
@@ -68,13 +69,14 @@ def run_companion(mavlink_url: str, vehicle: str, profile: str, mission: Mission
             bus.close()
 
 
-def warm_up(mission: Mission | None = None) -> None:
+def warm_up(mission: Mission | None = None, ekf: bool = False) -> None:
     """Load (or compile) the control law before connecting, so that the first control step does
     not stall the loop for seconds (which would look like a lost link). The law runs on the
     measurement of the vehicle at rest on an example mission's start (``mission.compile``): no
     plant, no simulator. With ``mission`` its own configuration is compiled too (the robust
     controller and the ground locations are other compiled paths: on ArduPilot a first-use
-    compile stalled the first flying step for 2 s and the vehicle crashed)."""
+    compile stalled the first flying step for 2 s and the vehicle crashed). ``ekf``: the cable
+    estimator's predict, update and output too (``--cable-estimator ekf``)."""
     import math
 
     from longline.base.cable import cable_propagate_to
@@ -99,6 +101,16 @@ def warm_up(mission: Mission | None = None) -> None:
     q, w, _ = cable_propagate_to(meas.q, meas.w_c, 0, 2000, b3, sp.thrust_n, cc.load.m_q, cc.load.l,
                                  PROPAGATE_STEP_US)
     v.axpy(-cc.load.l, v.cross(w, q), meas.p_q)
+    if ekf:
+        from companion import cable_estimator as ce
+        from companion.node.measure import EKF_PARAMS
+        from companion.estimator_params import est_const
+
+        c = est_const(EKF_PARAMS, cc.load.l, cc.load.m_q, cc.load.g, 250.0)
+        inp = ce.QuadInput(meas.p_q, meas.v_q, meas.quat, sp.thrust_n, (0.0, 0.0, 0.0), 0.1)
+        st = ce.est_predict(ce.est_init(c, 0.0, inp, meas.q, meas.w_c), 0.004, inp, c)
+        st = ce.est_update_load_fix(st, 0.002, ce.LoadFix(meas.p_l, meas.v_l, True), c)
+        ce.est_output(st, 0.004, c)
     if mission is not None:
         cc = companion_const(mission)
         meas = start_measurement(mission, cc)._replace(tension_n=1.0)

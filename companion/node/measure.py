@@ -43,6 +43,11 @@ EKF_PARAMS = CableEstimatorParams(input_source="thrust", accel_noise_m_s2=0.05,
                                   load_fix={"velocity": True, "latency_s": 0.0})
 
 
+#: between low-rate load reports: ``bridge`` — eq (12) forward from the last report (the
+#: default); ``ekf`` — the cable-state EKF, every report fused at its stamp
+CABLE_ESTIMATORS = ("bridge", "ekf")
+
+
 def cable_measurement(p_l, v_l, p_q, v_q, quat) -> Measurement | None:
     """The measurement from the two bodies' reports; None when they coincide."""
     ok, q, w_c = cable_state(p_l, v_l, p_q, v_q)
@@ -53,8 +58,9 @@ class LoadMeasurement:
     """The measurement for the latest quad state (keeps the estimate between load reports)."""
 
     def __init__(self, estimator: bool = False, rate_hz: float = 250.0) -> None:
-        # the EKF path is off by default until it flies the low-rate MAVLink scenarios
-        # (tests/processes/test_companion_lowrate.py) as well as the eq-12 bridge does
+        # the EKF path (``longline companion --cable-estimator ekf``) is not the default: it
+        # flies the low-rate scenarios (tests/processes/test_companion_lowrate.py) no better
+        # than the eq-12 bridge (docs/estimator.md, "In the companion process")
         self.report_t_us = -1  # stamp of the load report the estimate started from
         self.est: tuple | None = None  # (q, w_c, t_us) of the estimate
         self.estimator = estimator
@@ -72,10 +78,11 @@ class LoadMeasurement:
             self._ten = (t_n, now)
         return t_n if now - self._ten[1] <= TENSION_STALE_US else math.nan
 
-    def measure(self, link: Any, model: Any, thrust_n: float) -> Measurement | None:
+    def measure(self, link: Any, model: Any, thrust_n: float, m_hat_kg: float = 0.0) -> Measurement | None:
         """``link``: the ``MavlinkLink`` (its ``view``, ``trigger_on_position``, ``quad_at``);
         ``model``: the companion's model (``quad_mass_kg``, ``cable_length_m``); ``thrust_n``:
-        the last thrust sent. None while a report is missing."""
+        the last thrust sent; ``m_hat_kg``: the law's load-mass estimate (the EKF's thrust form
+        needs it for the load's acceleration, eq 11). None while a report is missing."""
         view = link.view
         if None in (view.p_l, view.p_q, view.quat):
             return None
@@ -84,7 +91,7 @@ class LoadMeasurement:
             m = cable_measurement(view.p_l, view.v_l, view.p_q, view.v_q, view.quat)
             return None if m is None else m._replace(tension_n=ten)
         if self.estimator:
-            return self._ekf_measure(link, model, thrust_n, ten)
+            return self._ekf_measure(link, model, thrust_n, ten, m_hat_kg)
         if self.report_t_us != view.load_t_us:
             quad = link.quad_at(view.load_t_us)
             if quad is None and self.est is None:
@@ -107,13 +114,13 @@ class LoadMeasurement:
         v_l = v.axpy(-length, v.cross(w, q), view.v_q)
         return Measurement(p_l, v_l, q, w, view.quat, view.p_q, view.v_q, ten)
 
-    def _ekf_measure(self, link: Any, model: Any, thrust_n: float, ten: float) -> Measurement | None:
+    def _ekf_measure(self, link: Any, model: Any, thrust_n: float, ten: float, m_hat_kg: float) -> Measurement | None:
         """The low-rate path through the EKF (docs/estimator.md): predict to the quad's stamp,
         fuse a new load report at its stamp, output q, ω_c, p_l, v_l."""
         view = link.view
         t_s = view.pos_t_us / 1e6
         f = thrust_n if math.isfinite(thrust_n) else model.quad_mass_kg * model.gravity_m_s2
-        inp = ce.QuadInput(view.p_q, view.v_q, view.quat, f, (0.0, 0.0, 0.0), 0.0)
+        inp = ce.QuadInput(view.p_q, view.v_q, view.quat, f, (0.0, 0.0, 0.0), max(0.0, m_hat_kg))
         if self.ekf is None:
             quad = link.quad_at(view.load_t_us)
             if quad is None:

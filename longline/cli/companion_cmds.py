@@ -22,6 +22,11 @@ class Autopilot(str, Enum):
     ardupilot = "ardupilot"
 
 
+class CableEstimator(str, Enum):
+    bridge = "bridge"
+    ekf = "ekf"
+
+
 class LoadSource(str, Enum):
     odometry = "odometry"
     payload = "payload"
@@ -47,6 +52,7 @@ def companion(
     signing_key_file: SigningKeyFile = None,
     set_params: Annotated[bool, typer.Option("--set-params", help="ardupilot: set the parameters the companion needs (GUID_OPTIONS bit 3, thrust as thrust) instead of refusing to fly without them (docs/ardupilot.md)")] = False,
     rt_priority: RtPriority = 0,
+    cable_estimator: Annotated[CableEstimator, typer.Option(help="between low-rate load reports: bridge — eq (12) forward from the last report; ekf — the cable-state EKF, each report fused at its stamp (docs/estimator.md)")] = CableEstimator.bridge,
 ) -> None:
     """Run the companion: fly missions against a MAVLink autopilot; Zenoh for telemetry and commands."""
     from companion.node.flight import RequestError
@@ -73,7 +79,8 @@ def companion(
         result = run_companion(mavlink, vehicle, autopilot.value, m, start, out_dir, exit_when_done, zargs,
                                rate_hz=rate_hz, load_source=load_source.value, load_rate_hz=load_rate_hz,
                                load_key=load_key, signing_key=key.secret if key is not None else None,
-                               set_params=set_params, rt_priority=rt_priority)
+                               set_params=set_params, rt_priority=rt_priority,
+                               cable_estimator=cable_estimator.value)
     except RequestError as e:
         err.print(f"[red]error:[/red] {escape(str(e))}")
         raise typer.Exit(EXIT_BAD_INPUT) from None

@@ -41,15 +41,19 @@ def _check(out: Path, proc: subprocess.CompletedProcess) -> dict:
     return s
 
 
-def test_odometry_at_20_hz_is_estimated_between_reports(tmp_path):
+@pytest.mark.parametrize("estimator", ["bridge", "ekf"])
+def test_odometry_at_20_hz_is_estimated_between_reports(tmp_path, estimator):
+    """Both estimators between reports: eq (12) forward (the default) and the cable-state EKF."""
     plant = PlantProcess(tmp_path, "realtime")
     try:
         time.sleep(1.0)
-        proc = _companion(plant.port, f"lowrate-{os.getpid()}", tmp_path / "out", "--no-zenoh", "--load-rate-hz", "20")
+        proc = _companion(plant.port, f"lowrate-{os.getpid()}", tmp_path / "out", "--no-zenoh", "--load-rate-hz", "20",
+                          "--cable-estimator", estimator)
     finally:
         plant.stop()
     s = _check(tmp_path / "out", proc)
-    print("20 Hz load:", s["mass_settle_s"], s["max_load_pos_err_m_by_location"])
+    print(f"20 Hz load, {estimator}:", s["mass_settle_s"], s["max_load_pos_err_m_by_location"],
+          "landing error", s["landing_error_m"])
 
 
 RELAY = textwrap.dedent("""
