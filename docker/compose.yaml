@@ -7,7 +7,9 @@
 # Profile "ardupilot" (ArduCopter SITL instead of longline's plant): see the arducopter service.
 #
 # Configuration by environment (defaults below): VEHICLE, LOAD_MASS_KG, PLANT_CLOCK, RT_PRIORITY
-# (SCHED_FIFO priority of the plant's and the companion's loops, 0: off),
+# (SCHED_FIFO priority of the plant's and the companion's loops, default 0: off; SYS_NICE is
+# granted, but Docker also needs a real-time budget for the container, `dockerd --cpu-rt-runtime`,
+# where the kernel has RT group scheduling: without it the loops warn and run at normal priority),
 # GCS_HOST (where QGroundControl listens on udp 14550), ROUTER_IMAGE / ROUTER_COMMAND
 # (eclipse/zenoh by default; docker/local.env selects `longline router`), LONGLINE_IMAGE,
 # LONGLINE_BASE, ZENOH_SECURITY (default ./zenoh). Missions are mounted from
@@ -58,7 +60,7 @@ services:
       plant --mavlink udpin://0.0.0.0:14540
       --mavlink udpout://${GCS_HOST:-host.docker.internal}:14550
       --clock ${PLANT_CLOCK:-realtime} --load-mass-kg ${LOAD_MASS_KG:-0.085}
-      --tlog /data/plant.tlog --stats /data/plant-stats.json --rt-priority ${RT_PRIORITY:-50}
+      --tlog /data/plant.tlog --stats /data/plant-stats.json --rt-priority ${RT_PRIORITY:-0}
     cap_add: [SYS_NICE]        # --rt-priority: the physics loop under SCHED_FIFO (docs/performance.md)
     extra_hosts:
       - "host.docker.internal:host-gateway"
@@ -76,8 +78,8 @@ services:
     command: >-
       companion --mavlink udpout://plant:14540 --vehicle ${VEHICLE:-vehicle1}
       --zenoh tcp/router:7447 --zenoh-credentials /etc/longline/zenoh/vehicle.cred --out /data/flight
-      --rt-priority ${RT_PRIORITY:-50}
-    cap_add: [SYS_NICE]        # the control loop under SCHED_FIFO; refused, it warns and runs on
+      --rt-priority ${RT_PRIORITY:-0}
+    cap_add: [SYS_NICE]        # RT_PRIORITY > 0: the control loop under SCHED_FIFO; refused, it warns and runs on
     volumes:
       - logs:/data
       - ../mission/examples:/missions:ro

@@ -85,7 +85,10 @@ until status | grep -q "phase=idle"; do deadline $(( t_fly + 300 )) "companion n
 back=$(mktemp --suffix=.yaml)
 sed -e 's/^name: paper-mass/name: paper-mass-back/' \
     -e 's/^start: .*/start: {x_m: 10.0, y_m: 0.0, z_m: 0.0}/' \
-    -e 's/^landing_point: .*/landing_point: {x_m: 0.0, y_m: 0.0, z_m: 0.0}/' mission/examples/paper-mass.yaml > "$back"
+    -e 's/^landing_point: .*/landing_point: {x_m: 0.0, y_m: 0.0, z_m: 0.0}/' \
+    -e '/^events:/,$d' mission/examples/paper-mass.yaml > "$back"
+# (no drop on the way back: the failsafe flight below must release nothing. With the drop kept,
+# a lockstep flight could reach it before the disconnect and the check raced)
 longline mission upload "$back" --vehicle "$vehicle" --zenoh "$zenoh"
 longline cmd start --vehicle "$vehicle" --zenoh "$zenoh"
 t2=$(date +%s)
