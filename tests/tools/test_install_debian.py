@@ -30,7 +30,9 @@ ROOT = Path(__file__).resolve().parents[2]
 IMAGE = os.environ.get("LONGLINE_BASE_IMAGE", "longline-base:bookworm")
 EXCLUDE = (".venv", "runs", ".git", "docker/wheels", "build", "dist", ".pytest_cache", ".hypothesis")
 
-pytestmark = [pytest.mark.slow, pytest.mark.soak,
+# in the default run (CI): ~90 s where the compose smoke test (earlier in the run) has built the
+# base image and the wheelhouse is cached, a few minutes more on a machine that has neither
+pytestmark = [pytest.mark.slow,
               pytest.mark.skipif(os.environ.get("LONGLINE_SKIP_DOCKER") == "1", reason="LONGLINE_SKIP_DOCKER=1")]
 
 
