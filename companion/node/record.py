@@ -22,6 +22,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from longline.base.priority import at_normal_priority
 from longline.base import vec as v
 from longline.records.columns import C_MT, COLUMNS, NCOL
 from longline.records.logfile import write_files
@@ -183,8 +184,9 @@ class FlightRecorder:
             return
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.close_journal()
-        write_files(self._record, self.out_dir, self.result, row_rate_hz=1.0 / self._control_dt_s,
-                    mission_json=False, plot_title=f"{self._mission.name} (MAVLink)")
+        with at_normal_priority():  # ~1 s of plotting: not at the loop's real-time priority
+            write_files(self._record, self.out_dir, self.result, row_rate_hz=1.0 / self._control_dt_s,
+                        mission_json=False, plot_title=f"{self._mission.name} (MAVLink)")
         if self.per_flight:
             self._index_row()
 

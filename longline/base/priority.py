@@ -22,7 +22,8 @@ from __future__ import annotations
 import gc
 import os
 import threading
-from typing import Iterable
+from contextlib import contextmanager
+from typing import Iterable, Iterator
 
 MAX_NICE = 19
 #: the highest ``SCHED_FIFO`` priority Linux offers (``sched_get_priority_max``)
@@ -77,6 +78,25 @@ def realtime_this_thread(priority: int) -> str | None:
         return f"SCHED_FIFO refused: {e.strerror or e}"
 
 
+@contextmanager
+def at_normal_priority() -> Iterator[None]:
+    """The calling thread under ``SCHED_OTHER`` for the block, then back under its real-time
+    policy: a real-time loop's long work that is not the loop (writing a flight's files and
+    plots after the landing, ~1 s) must not hold a core against everything else."""
+    rt = hasattr(os, "sched_getscheduler") and os.sched_getscheduler(0) in _RT_POLICIES
+    if rt:
+        policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    try:
+        yield
+    finally:
+        if rt:
+            try:
+                os.sched_setscheduler(0, policy, param)
+            except OSError:
+                pass  # the privilege went away meanwhile: the loop goes on at normal priority
+
+
 def this_thread_policy() -> str:
     """``fifo N``, ``rr N`` or ``other`` (nice N): what the calling thread runs under now."""
     if hasattr(os, "sched_getscheduler"):
@@ -117,5 +137,5 @@ def lower_this_thread(by: int) -> None:
         set_thread_nice(threading.get_native_id(), _main_nice() + by)
 
 
-__all__ = ["BACKGROUND_NICE", "MAX_RT_PRIORITY", "freeze_heap", "lower_threads", "lower_this_thread", "realtime_this_thread",
+__all__ = ["BACKGROUND_NICE", "MAX_RT_PRIORITY", "at_normal_priority", "freeze_heap", "lower_threads", "lower_this_thread", "realtime_this_thread",
            "set_thread_nice", "this_thread_policy"]

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from longline.base.priority import lower_this_thread, lower_threads, realtime_this_thread, this_thread_policy
+from longline.base.priority import (at_normal_priority, lower_this_thread, lower_threads, realtime_this_thread,
+                                    this_thread_policy)
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux /proc")
 
@@ -120,3 +121,21 @@ def test_realtime_this_thread_zero_is_off_and_out_of_range_is_refused():
     assert this_thread_policy().startswith("other")
     with pytest.raises(ValueError, match="1-99"):
         realtime_this_thread(100)
+
+
+def test_at_normal_priority_leaves_fifo_for_the_block_only():
+    """A real-time loop's long side work (a flight's files and plots) runs under SCHED_OTHER."""
+    def body():
+        if realtime_this_thread(15) is not None:
+            return None  # no privilege here: nothing to leave
+        with at_normal_priority():
+            inside = this_thread_policy()
+        return inside, this_thread_policy()
+
+    seen, go, t = run_in_thread(body)
+    go.set()
+    t.join()
+    if seen is not None:
+        assert seen[0].startswith("other") and seen[1] == "fifo 15", seen
+    with at_normal_priority():  # not real-time: nothing changes
+        assert this_thread_policy().startswith("other")
