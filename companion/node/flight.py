@@ -341,8 +341,7 @@ class Companion(ManyFlights, CommandsMixin, BusyMixin, FlightEndMixin):
     def _new_measurement(self) -> LoadMeasurement:
         """A fresh measurement (nothing of an earlier flight or boot), with this process's cable
         estimator between low-rate load reports, at the flight's control rate."""
-        setup = getattr(self, "setup", None)
-        rate = 1.0 / setup.control_dt_s if setup is not None else 250.0
+        rate = 1.0 / self.setup.control_dt_s if self.setup is not None else 250.0
         return LoadMeasurement(self.cable_estimator == "ekf", rate)
 
     def _commands_pending(self) -> bool:

@@ -46,7 +46,7 @@ def set_thread_nice(tid: int, nice: int) -> bool:
     when it cannot be set (the thread has ended, or raising it back needs a privilege this
     process lacks)."""
     try:
-        if hasattr(os, "sched_getscheduler") and os.sched_getscheduler(tid) in _RT_POLICIES:
+        if _is_realtime(tid):
             os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
         os.setpriority(os.PRIO_PROCESS, tid, min(MAX_NICE, nice))
         return True
@@ -55,6 +55,11 @@ def set_thread_nice(tid: int, nice: int) -> bool:
 
 
 _RT_POLICIES = tuple(getattr(os, n) for n in ("SCHED_FIFO", "SCHED_RR") if hasattr(os, n))
+
+
+def _is_realtime(tid: int = 0) -> bool:
+    """Thread ``tid`` (0: the calling one) runs under a real-time policy (FIFO or RR)."""
+    return hasattr(os, "sched_getscheduler") and os.sched_getscheduler(tid) in _RT_POLICIES
 
 
 def realtime_this_thread(priority: int) -> str | None:
@@ -83,7 +88,7 @@ def at_normal_priority() -> Iterator[None]:
     """The calling thread under ``SCHED_OTHER`` for the block, then back under its real-time
     policy: a real-time loop's long work that is not the loop (writing a flight's files and
     plots after the landing, ~1 s) must not hold a core against everything else."""
-    rt = hasattr(os, "sched_getscheduler") and os.sched_getscheduler(0) in _RT_POLICIES
+    rt = _is_realtime()
     if rt:
         policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
@@ -99,10 +104,9 @@ def at_normal_priority() -> Iterator[None]:
 
 def this_thread_policy() -> str:
     """``fifo N``, ``rr N`` or ``other`` (nice N): what the calling thread runs under now."""
-    if hasattr(os, "sched_getscheduler"):
-        pol = os.sched_getscheduler(0)
-        if pol in _RT_POLICIES:
-            return f"{'fifo' if pol == getattr(os, 'SCHED_FIFO', None) else 'rr'} {os.sched_getparam(0).sched_priority}"
+    if _is_realtime():
+        name = "fifo" if os.sched_getscheduler(0) == os.SCHED_FIFO else "rr"
+        return f"{name} {os.sched_getparam(0).sched_priority}"
     return f"other (nice {os.getpriority(os.PRIO_PROCESS, threading.get_native_id())})"
 
 
