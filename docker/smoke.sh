@@ -109,7 +109,7 @@ say "failsafe landed the vehicle with the load attached $(( $(date +%s) - t2 )) 
 export ARDUPILOT_DIR=${ARDUPILOT_DIR:-$(cd "$here/.." && pwd)/shared/autopilots/ardupilot}
 if [ -x "$ARDUPILOT_DIR/arducopter" ] && [ "${SMOKE_SKIP_ARDUPILOT:-0}" != 1 ]; then
   "${compose[@]}" stop companion plant >/dev/null 2>&1 || true
-  export AP_SPEEDUP=${AP_SPEEDUP:-3}
+  export AP_SPEEDUP=${AP_SPEEDUP:-2}  # as tests/processes/test_ardupilot_sitl.py: at 4 on 2 cores the loop starved
   "${compose[@]}" --profile ardupilot up -d router arducopter companion-ardupilot
   t3=$(date +%s)
   until "${compose[@]}" --profile ardupilot run --rm --no-deps --entrypoint test companion-ardupilot \

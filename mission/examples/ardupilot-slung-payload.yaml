@@ -38,18 +38,23 @@ companion:
   estimator:
     initial_mass_kg: 0.0
     max_mass_kg: 2.0
-  gains:                       # the cable loop softer than the realistic plant's 8/6: the cable
-    k3: 1.5                    # state between the payload's 10 Hz reports is a propagated estimate,
-    k4: 2.0                    # and ArduPilot's attitude loop answers with its own lag (4/4 diverged)
+  gains:                       # the cable loop's stiffness softer than the realistic plant's 8/6:
+    k3: 1.5                    # the cable state between the payload's 10 Hz reports is a propagated
+    k4: 8.0                    # estimate, and ArduPilot's attitude loop answers with its own lag
+                               # (k3 4 diverged); its damping high: the swing in cruise is 7.6 deg
+                               # at k4 2, 4.7 at 3, 1.3 at 5, 1.1 at 8 (docs/ardupilot.md)
   filters:
     accel_source: reference
     cable_ff_tau_s: 0.2
     attitude_ff_tau_s: 0.05
   robust:
     omega_rad_s: 1.2
-    integral_time_s: 3.0       # the load loop is soft (k1 = m w^2 = 0.7 N/m): a 2 % thrust-scale
+    integral_time_s: 1.0       # the load loop is soft (k1 = m w^2 = 0.7 N/m): a 2 % thrust-scale
     integral_max_z_n: 1.0      # error alone is 0.3 m of height; the mass estimate comes from the
-                               # tension (tension_tau_s), which the integral does not touch
+                               # tension (tension_tau_s), which the integral does not touch. 1 s,
+                               # not 3: the integral takes up the quad's drag in cruise and gives
+                               # it back in the hover over the landing point (at 3 s it was still
+                               # wound up there: the payload landed 0.54 m long; none: 2.7 m)
     dob_tau_s: null
     mass_floor_kg: 0.1
     tension_tau_s: 0.3         # tension from the quad's dynamics (companion.node.ardupilot_link)

@@ -96,9 +96,6 @@ def fly(tmp: Path, params: dict | None = None, timeout_s: float = 600.0,
             sitl.stop()
 
 
-@pytest.mark.xfail(reason="flies the mission end to end, but the payload landing error (0.07-0.99 m) and the "
-                          "cruise mass estimate (2.4-5.4 % off) still vary run to run at speedup 2 on 2 cores "
-                          "(issue 13, open: docs/ardupilot.md)", strict=False)
 def test_companion_flies_arducopter_with_its_slung_payload(tmp_path):
     rc, text, sitl = fly(tmp_path)
     s = json.loads((tmp_path / "out" / "summary.json").read_text())

@@ -2,7 +2,9 @@
 
 Skipped, with the reason, on machines without a Docker engine; on this project's machines
 (which have one) it builds the images from Debian's packages and host-built wheels, flies the
-example mission in the stack, and checks the failsafe when the companion is cut off.
+example mission in the stack, checks the failsafe when the companion is cut off, and, where
+``../shared/autopilots/ardupilot`` holds the binary, flies the ``ardupilot`` profile (arducopter
+SITL with its slung payload) through the slung-payload mission.
 """
 
 from __future__ import annotations
@@ -45,6 +47,9 @@ def test_compose_stack_smoke(tmp_path):
     assert proc.returncode == 0, f"{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}\n--- compose logs ---\n{logs}"
     assert "PASS" in proc.stdout
     assert "summary ok" in proc.stdout and "failsafe landed" in proc.stdout
+    if (ROOT.parent / "shared" / "autopilots" / "ardupilot" / "arducopter").exists():  # issue 13: the
+        # ardupilot profile flies arducopter SITL where the binary is (CI has ../shared)
+        assert "ardupilot summary ok" in proc.stdout, proc.stdout[-3000:]
 
 
 pytestmark = pytest.mark.slow  # flies processes (tests/conftest.py: the quick subset is -m "not slow")
