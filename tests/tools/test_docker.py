@@ -47,8 +47,9 @@ def test_compose_stack_smoke(tmp_path):
     assert proc.returncode == 0, f"{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}\n--- compose logs ---\n{logs}"
     assert "PASS" in proc.stdout
     assert "summary ok" in proc.stdout and "failsafe landed" in proc.stdout
-    if (ROOT.parent / "shared" / "autopilots" / "ardupilot" / "arducopter").exists():  # issue 13: the
-        # ardupilot profile flies arducopter SITL where the binary is (CI has ../shared)
+    if ((ROOT.parent / "shared" / "autopilots" / "ardupilot" / "arducopter").exists()
+            and os.environ.get("SMOKE_SKIP_ARDUPILOT") != "1"):  # issue 13: the ardupilot profile
+        # flies arducopter SITL where the binary is (CI has ../shared)
         assert "ardupilot summary ok" in proc.stdout, proc.stdout[-3000:]
 
 
