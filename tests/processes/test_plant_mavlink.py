@@ -43,6 +43,7 @@ RATES_IGNORED = (M.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
                  | M.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
                  | M.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE)
 HOVER = (0.42 + 0.085) * 9.81 / 10.0  # normalised thrust that carries quad + load (max 10 N)
+QUAD_HOVER = 0.42 * 9.81 / 10.0  # MPC_THR_HOVER: the airframe's (quad alone), as the px4 profile reads it
 LOAD_KG = 0.085
 
 POSCTL = 3 << 16
@@ -518,7 +519,7 @@ def test_commands_intervals_requests_and_params(plants):
     assert len(by_name) == n and set(by_name) == {pd.name for pd in PARAMS}
     assert all(m.param_type == M.MAV_PARAM_TYPE_REAL32 for m in values.values())
     assert by_name["COM_OF_LOSS_T"] == 1.0 and by_name["LL_THR_MAX_N"] == 10.0
-    assert by_name["MPC_THR_HOVER"] == pytest.approx(HOVER, rel=1e-6)
+    assert by_name["MPC_THR_HOVER"] == pytest.approx(QUAD_HOVER, rel=1e-6)
 
     # PARAM_SET: accepted, out of range, not finite, read-only, unknown
     assert c.param_set("COM_OF_LOSS_T", 0.5) == 0.5
@@ -526,7 +527,7 @@ def test_commands_intervals_requests_and_params(plants):
     assert c.param_set("COM_OF_LOSS_T", 0.0) == 0.5  # below its minimum
     assert c.param_set("COM_OF_LOSS_T", nan) == 0.5
     assert c.param_set("LL_THR_MAX_N", 20.0) == 10.0  # read-only
-    assert c.param_set("MPC_THR_HOVER", 0.3) == pytest.approx(HOVER, rel=1e-6)  # read-only
+    assert c.param_set("MPC_THR_HOVER", 0.3) == pytest.approx(QUAD_HOVER, rel=1e-6)  # read-only
     c.m.mav.param_set_send(1, 1, b"NO_SUCH_PARAM", 1.0, M.MAV_PARAM_TYPE_REAL32)
     assert not c.collect(0.3, lambda m: m.get_type() == "PARAM_VALUE")  # PX4 ignores an unknown name
     c.m.mav.param_request_read_send(1, 1, b"COM_OF_LOSS_T", -1)
@@ -842,6 +843,10 @@ def test_bad_input_fuzz(plants):
         assert acked, "the fuzzing peer's valid command was never answered"
 
         # bad setpoints to a vehicle hovering in OFFBOARD: rejected, the attitude stays level
+        # the offboard-loss timeout 4 s of vehicle time (1 s wall at speedup 4) while this test's own
+        # streamer thread feeds the hover: a stall of that thread (once in CI, late in the suite)
+        # must not pass for a failsafe the bad setpoints caused; 1 s again below
+        assert c.param_set("COM_OF_LOSS_T", 4.0) == 4.0
         s = Streamer(c, 100.0, HOVER)
         s.start()
         try:
@@ -873,6 +878,7 @@ def test_bad_input_fuzz(plants):
         assert vz < 0.3  # hovering: no thrust 5.0 (50 N) or -0.5 was applied
 
         # only bad setpoints now: they do not keep the offboard stream alive -> failsafe
+        assert c.param_set("COM_OF_LOSS_T", 1.0) == 1.0
         loiter = None
         end = time.perf_counter() + 1.5
         while loiter is None and time.perf_counter() < end:
