@@ -325,10 +325,13 @@ class Companion(ManyFlights, CommandsMixin, BusyMixin, FlightEndMixin):
     def _thrust_scale(self) -> None:
         m = self.mission.companion.model
         try:
-            self.max_thrust_n = self.profile.max_thrust_n(self.link.view.params[self.profile.thrust_param],
-                                                          m.quad_mass_kg, m.gravity_m_s2)
+            value = self.link.view.params[self.profile.thrust_param]
+            self.max_thrust_n = self.profile.max_thrust_n(value, m.quad_mass_kg, m.gravity_m_s2)
         except ValueError as e:
             self.event("error", str(e))
+            return
+        self.event("link", f"thrust scale: {self.profile.thrust_param} = {value:.6g} -> "
+                           f"{self.max_thrust_n:.4g} N at full thrust")
 
     # ---------------------------------------------------------------- control
     def _measure(self) -> Measurement | None:

@@ -79,8 +79,11 @@ PARAMS: tuple[ParamDef, ...] = (
     field_param("COM_DISARM_LAND", "modes", "disarm_after_land_s"),
     field_param("LL_GRIP_REL_KG", "modes", "gripper_release_kg"),
     field_param("LL_THR_MAX_N", "modes", "max_thrust_n", writable=False),
-    ParamDef("MPC_THR_HOVER", lambda c: (c.vehicle.quad_mass_kg + c.vehicle.load_mass_kg)
-             * c.vehicle.gravity_m_s2 / c.modes.max_thrust_n, None),  # derived, read-only
+    # derived, read-only: the airframe's hover thrust (the quad alone, as PX4 is tuned before a
+    # payload hangs under it), which is how the companion's `px4` profile reads it:
+    # max thrust = m_q g / MPC_THR_HOVER (companion/node/profiles.py)
+    ParamDef("MPC_THR_HOVER", lambda c: c.vehicle.quad_mass_kg * c.vehicle.gravity_m_s2 / c.modes.max_thrust_n,
+             None),
 )
 
 

@@ -124,6 +124,40 @@ def test_fly_lockstep_lands_and_agrees_with_the_in_process_simulator(tmp_path):
     assert tlog.is_file() and tlog.stat().st_size > 0
 
 
+def test_px4_profile_flies_the_plant_in_its_px4_dialect(tmp_path):
+    """Issue 13 item 7: no PX4 binary builds here, so ``--autopilot px4`` (OFFBOARD, AUTO.LOITER,
+    MAV_CMD_NAV_LAND, the thrust scale ``m_q g / MPC_THR_HOVER`` read from the vehicle) flies
+    the plant, which speaks PX4's dialect, in lockstep: the same flight as the ``longline``
+    profile's (scale LL_THR_MAX_N). What this does and does not prove about a real PX4:
+    docs/companion.md "PX4: what is and is not proven"."""
+    path = EXAMPLES / "paper-mass.yaml"
+    rig = Rig(tmp_path, f"px4-{uuid.uuid4().hex[:8]}")
+    out = tmp_path / "out"
+    try:
+        rig.start_plant(path, clock="lockstep")
+        comp = rig.start_proc("companion", ["companion", "--mavlink", f"udpout://127.0.0.1:{rig.port}",
+                                            "--vehicle", rig.vehicle, "--autopilot", "px4", "--no-zenoh",
+                                            "--mission", str(path), "--start", "--exit-when-done", "--out", str(out)])
+        try:
+            rc = comp.wait(240)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"the px4-profile flight did not end within 240 s\n{rig.diag()}") from None
+    finally:
+        rig.close()
+    log = comp.log.read_text()
+    assert rc == 0, tail(comp.log, 4000)
+    s = json.loads((out / "summary.json").read_text())
+    print(f"\npx4 profile, paper-mass: {s['status']}, landing error {s['landing_error_m']:.4f} m, "
+          f"settle {s['mass_settle_s']}")
+    m = re.search(r"thrust scale: MPC_THR_HOVER = ([0-9.]+) -> ([0-9.]+) N", log)
+    assert m is not None, log[-3000:]
+    assert float(m.group(2)) == pytest.approx(10.0, rel=1e-4)  # the plant's LL_THR_MAX_N, via float32
+    assert s["status"] == "completed" and s["stable"], s
+    assert s["landing_error_m"] < 0.02
+    assert s["locations_visited"] == [1, 2, 4, 5, 6, 7, 8]
+    assert all(x is not None for x in s["mass_settle_s"]), s["mass_settle_s"]
+
+
 # ------------------------------------------------------------------------------ 2. Zenoh flow
 
 def test_zenoh_upload_start_release_mid_flight_and_complete(rig):
