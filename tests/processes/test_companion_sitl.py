@@ -135,9 +135,8 @@ def test_px4_profile_flies_the_plant_in_its_px4_dialect(tmp_path):
     out = tmp_path / "out"
     try:
         rig.start_plant(path, clock="lockstep")
-        comp = rig.start_proc("companion", ["companion", "--mavlink", f"udpout://127.0.0.1:{rig.port}",
-                                            "--vehicle", rig.vehicle, "--autopilot", "px4", "--no-zenoh",
-                                            "--mission", str(path), "--start", "--exit-when-done", "--out", str(out)])
+        comp = rig.start_companion("--autopilot", "px4", "--no-zenoh", "--mission", str(path), "--start",
+                                   "--exit-when-done", "--out", str(out))
         try:
             rc = comp.wait(240)
         except subprocess.TimeoutExpired:

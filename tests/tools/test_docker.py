@@ -17,6 +17,8 @@ from pathlib import Path
 
 import pytest
 
+from longline.tools.ardupilot_sitl import AP_DIR, binary
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -47,9 +49,9 @@ def test_compose_stack_smoke(tmp_path):
     assert proc.returncode == 0, f"{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}\n--- compose logs ---\n{logs}"
     assert "PASS" in proc.stdout
     assert "summary ok" in proc.stdout and "failsafe landed" in proc.stdout
-    if ((ROOT.parent / "shared" / "autopilots" / "ardupilot" / "arducopter").exists()
-            and os.environ.get("SMOKE_SKIP_ARDUPILOT") != "1"):  # issue 13: the ardupilot profile
-        # flies arducopter SITL where the binary is (CI has ../shared)
+    ap_dir = Path(os.environ.get("ARDUPILOT_DIR", AP_DIR))  # smoke.sh's variable, same default
+    if binary(ap_dir) is not None and os.environ.get("SMOKE_SKIP_ARDUPILOT") != "1":  # issue 13: the
+        # ardupilot profile flies arducopter SITL where the binary is (CI has ../shared)
         assert "ardupilot summary ok" in proc.stdout, proc.stdout[-3000:]
 
 
