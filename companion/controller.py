@@ -19,7 +19,7 @@ from companion.ground_ops import GroundConst, GroundState
 from companion.load_control import LoadConst, control_force, desired_cable, desired_mu, mass_rate, mass_update
 from companion.robust_control import (RobustConst, RobustState, clamp_dt, dob_step, integral_step, limit_mu,
                                       quad_force_ff, release_step, robust_init, scheduled_gains,
-                                      tension_mass_rate)
+                                      tension_mass_rate, vertical_body_force)
 from companion.setpoint import desired_rotation, thrust
 from longline.base import vec as v
 from longline.base.filters import (Deriv3, RotRate, deriv3_init, deriv3_step, lowpass_alpha, rotrate_init,
@@ -340,6 +340,8 @@ def robust_step(st, meas, dt_in, cc):
         q_d = (0.0, 0.0, 1.0)
     else:
         u = control_force(meas.q, meas.w_c, a, mu_d, q_d, w_cd, wcd.d, lc).u
+        if not (auto.loc >= am.L_R0F and h_m <= rc.landing_freeze_m):  # not on a load touching down
+            u = (u[0], u[1], u[2] + vertical_body_force(e_p[2], e_v[2], lc.m_q, lc.g, rc))
     r_d = desired_rotation(u, cc.traj.t)
     quat_d = v.mat_to_quat(r_d)
     rd = rotrate_step(st.rd, quat_d, dt, cc.attitude_ff_tau_s)  # eq (29)

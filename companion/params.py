@@ -169,6 +169,11 @@ class RobustParams(Params):
                                     doc="landing (locations 6-8): the mass estimate stops integrating "
                                         "once the load is this close to the ground (a load touching "
                                         "down unloads the cable: the estimate would follow it down)")
+    vertical_omega_rad_s: float | None = param(
+        None, "rad/s", gt=0.0, le=20.0,
+        doc="whole-body vertical loop: u_z -= m_q (w_z^2 e_z + 2 zeta w_z de_z) on the load's height "
+            "error (eq 35's feedback moves the quad's mass too: k1 = m_s w^2 alone is a ~0.4 rad/s "
+            "vertical mode for a 0.3 kg load under a 3 kg quad); None: off (the paper's eq 35 only)")
 
 
 def check_robust(c: "CompanionParams") -> None:

@@ -13,6 +13,8 @@ geometric law of eqs (17)-(35):
 - ``integral_step``: a bounded integral of the load position error, added to eq (35).
 - ``tension_mass_rate``: the mass from the cable tension, ``m_l a = T q`` (eq 11/18 with the
   load's acceleration), through a first-order filter, added to eq (34).
+- ``vertical_body_force``: a vertical loop on the quad's mass too (off unless
+  ``vertical_omega_rad_s``): eq (35)'s feedback alone is soft for a light load under a heavy quad.
 - ``release_step`` / ``quad_force_ff``: detection of a full release (estimate and tension near
   zero) and a quad-only position loop that takes over without a step in the force.
 """
@@ -49,6 +51,7 @@ class RobustConst(NamedTuple):
     dt_max_s: float  # integrators and filters never step further than this
     dt_gap_s: float  # a period longer than this re-primes the derivative filters
     landing_freeze_m: float  # landing: the mass estimate stops this close to the ground
+    vertical_omega_rad_s: float  # whole-body vertical loop ω_z on m_q (0: off)
 
 
 class RobustState(NamedTuple):
@@ -66,7 +69,7 @@ class RobustState(NamedTuple):
 
 
 ROBUST_OFF = RobustConst(False, 2.4, 1.0, math.inf, 0.02, 0.5, 1.5, 0.6, 0.3, 0.9, math.inf,
-                         0.05, math.inf, 0.005, 0.03, 0.2, 1.0, 0.05, 0.05, 0.0)
+                         0.05, math.inf, 0.005, 0.03, 0.2, 1.0, 0.05, 0.05, 0.0, 0.0)
 
 
 @njit
@@ -150,6 +153,21 @@ def integral_step(i_f, e_p, ki, dt, m_hat, g, rc):
 
 
 @njit
+def vertical_body_force(e_z, e_vz, m_q, g, rc):
+    """Whole-body vertical loop (docs/robust-control.md §2b): ``-m_q (ω_z² e_z + 2ζ ω_z ė_z)``,
+    bounded to ``0.2 m_q g``, added to the vertical of the quad's force ``u`` (eq 32), not to
+    ``μ_d`` (``q_d`` and the cable loop are untouched). Eq (35) gives the load's height error a
+    stiffness ``k1 = m_s ω²`` that must move ``m_q + m_s``: a vertical mode of
+    ``ω √(m_s/(m_q+m_s))``; this term adds the quad's share, ``m_q ω_z²``. 0 when off."""
+    w = rc.vertical_omega_rad_s
+    if w == 0.0:
+        return 0.0
+    f = -m_q * (w * w * e_z + 2.0 * rc.zeta * w * e_vz)
+    lim = 0.2 * m_q * g
+    return min(lim, max(-lim, f))
+
+
+@njit
 def tension_mass_rate(tension_n, q, a_l_g, m_hat, g, rc):
     """``(m_T - m̂)/τ_T`` with ``m_T = T q_z / (p̈_l,z + g)``: the vertical part of
     ``m_l (p̈_l + g e3) = T q + d`` (eq 11 with an external force ``d`` on the load, mostly
@@ -226,4 +244,5 @@ def robust_const(c, realistic: bool) -> RobustConst:
                        inf if r.tension_tau_s is None else r.tension_tau_s, r.accel_tau_s,
                        inf if r.dob_tau_s is None else r.dob_tau_s,
                        r.release_mass_kg, r.release_tension_n, r.release_time_s, r.switch_tau_s,
-                       r.dt_max_s, r.dt_gap_s, r.landing_freeze_m)
+                       r.dt_max_s, r.dt_gap_s, r.landing_freeze_m,
+                       0.0 if r.vertical_omega_rad_s is None else r.vertical_omega_rad_s)

@@ -55,6 +55,10 @@ companion:
                                # not 3: the integral takes up the quad's drag in cruise and gives
                                # it back in the hover over the landing point (at 3 s it was still
                                # wound up there: the payload landed 0.54 m long; none: 2.7 m)
+    vertical_omega_rad_s: 1.2  # the whole body's height loop (docs/ardupilot.md "Session 8"): eq (35)
+                               # alone moves 3.3 kg with k1 = m w^2 of the 0.3-0.5 kg load, a 0.4 rad/s
+                               # mode: after the release the load rose 0.3 m above its reference and
+                               # touched down 0.2 m below it at 0.37 m/s; with it |dz| <= 0.05 m
     dob_tau_s: null
     mass_floor_kg: 0.1
     tension_tau_s: 0.3         # tension from the quad's dynamics (companion.node.ardupilot_link)

@@ -11,7 +11,7 @@ import pytest
 
 from companion.controller import Measurement, companion_init, companion_step
 from companion.params import CompanionParams
-from companion.robust_control import routh_ok, scheduled_gains
+from companion.robust_control import routh_ok, scheduled_gains, vertical_body_force
 from longline.records import columns as C
 from longline.records.summary import summarize
 from longline.sim.run import run
@@ -136,6 +136,34 @@ def test_full_release_switches_to_the_quad_loop_and_lands():
     # no thrust drop that would drop the quad: it stays above the cable length of ground until set-down
     airborne = L[k:, COL["location"]] < 9
     assert np.min(L[k:, COL["quad_z_m"]][airborne]) > 0.5
+
+
+# ------------------------------------------------------------------ whole-body vertical loop
+def test_vertical_body_force_is_the_quads_share_bounded_and_off_by_default():
+    rc_off = companion_const(load_mission(EXAMPLES / "paper-mass-realistic.yaml")).robust
+    assert rc_off.vertical_omega_rad_s == 0.0 and vertical_body_force(0.3, 0.1, 3.0, 9.8, rc_off) == 0.0
+    rc = companion_const(load_mission(EXAMPLES / "ardupilot-slung-payload.yaml")).robust
+    w, zeta = rc.vertical_omega_rad_s, rc.zeta
+    assert w == 1.2
+    assert vertical_body_force(0.1, -0.05, 3.0, 9.8, rc) == pytest.approx(-3.0 * (w * w * 0.1 - 2 * zeta * w * 0.05))
+    assert vertical_body_force(5.0, 0.0, 3.0, 9.8, rc) == pytest.approx(-0.2 * 3.0 * 9.8)  # bounded
+    assert vertical_body_force(-5.0, 0.0, 3.0, 9.8, rc) == pytest.approx(0.2 * 3.0 * 9.8)
+
+
+def test_vertical_body_loop_holds_the_height_through_a_release_under_a_heavy_quad():
+    """The ArduPilot mission (3 kg quad, 0.5 -> 0.3 kg load) on the in-process plant: eq (35)'s
+    feedback alone, k1 = m_s w^2, moves the whole 3.3 kg, and the release's estimate lag lifts the
+    load ~1 m above its reference; with the quad's share (``vertical_omega_rad_s``) it stays
+    within 0.25 m (ArduCopter SITL: 0.30 m -> 0.05 m, docs/ardupilot.md)."""
+    dz = {}
+    for w in (None, 1.2):
+        r = run(_mission("ardupilot-slung-payload.yaml", companion__robust__vertical_omega_rad_s=w))
+        L = r.log
+        loc = L[:, COL["location"]]
+        fly = (loc >= 1) & (loc <= 6)
+        dz[w] = float(np.max(np.abs(L[fly, COL["load_z_m"]] - L[fly, COL["ref_z_m"]])))
+    assert dz[None] > 0.5, dz
+    assert dz[1.2] < 0.25, dz
 
 
 # ----------------------------------------------------------------------------- late periods
