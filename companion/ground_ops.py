@@ -15,7 +15,7 @@ nothing to act on (eqs 11-12 assume a taut cable and a free load), so these loca
                (``|p_q - p_l| ≥ l - taut_tolerance``)
  10     LT     lift: the reference holds the quad at ``l`` above the resting load and a thrust
                ramp (``lift_ramp`` N/s) is added; → 1 LO when the load's height exceeds
-               ``liftoff_detect``. The vertical force beyond the model quad's weight at that
+               ``liftoff_detect`` (for ``liftoff_confirm`` s: one noisy fix is not a lift). The vertical force beyond the model quad's weight at that
                moment carries the load: m̂ starts from ``(F_z - m_q g) / g`` (projected on the
                estimator's bounds) and the paper's LO takes over from the load's measured state
  12     SL     set down (entered from 8 after the load rested ``settle_time``): the quad drops
@@ -66,6 +66,7 @@ class GroundConst(NamedTuple):
     move_speed_m_s: float
     touchdown_speed_m_s: float
     touchdown_time_s: float
+    liftoff_confirm_s: float  # 10: the lift must hold this long [s]
 
 
 class GroundState(NamedTuple):
@@ -74,7 +75,7 @@ class GroundState(NamedTuple):
     goal: Vec3  # 9, 10: where the load rests; 12, 13: the point the straight line ends at
     leg: int  # 12: 0 dropping, 1 on the line
     f_ramp: float  # 10: thrust added by the ramp [N]
-    calm_s: float  # 13: time the touchdown condition has held [s]
+    calm_s: float  # 10: time the load has been above liftoff_detect; 13: the touchdown condition [s]
     i_acc: Vec3  # integral term of the quad loop [m/s²] (held in 10 and while the load law flies)
 
 
@@ -160,6 +161,7 @@ def ground_step(st, loc, p_l, p_q, v_q, ground_z, heading, m_q, l, g, dt, gc):
         if taut(p_l, p_q, l, gc):
             new = LT
             f_ramp = 0.0
+            calm = 0.0
             v_ref = (0.0, 0.0, 0.0)
     elif loc == LT:
         p_ref = (goal[0], goal[1], goal[2] + l)
@@ -167,7 +169,11 @@ def ground_step(st, loc, p_l, p_q, v_q, ground_z, heading, m_q, l, g, dt, gc):
         f_ramp = st.f_ramp + gc.lift_ramp_n_s * dt
         f_ff = f_ramp
         if p_l[2] - goal[2] >= gc.liftoff_detect_m:
-            new = 1
+            calm = calm + dt
+            if calm >= gc.liftoff_confirm_s:
+                new = 1
+        else:
+            calm = 0.0
     elif loc == SL:  # the load rests on the ground: no feed-forward of its weight (it would
         # hold the cable taut with the quad pulling on a resting load)
         p_ref, v_ref, done = _line(p_ref, goal, gc.move_speed_m_s, dt)

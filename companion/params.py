@@ -93,6 +93,10 @@ class GroundOpsParams(Params):
                                  doc="10 LT: rate of the thrust ramp that lifts the load")
     liftoff_detect_m: float = param(0.01, "m", gt=0.0, le=1.0,
                                     doc="10 LT -> 1 LO: measured load height that means lift-off")
+    liftoff_confirm_s: float = param(0.0, "s", ge=0.0, le=5.0,
+                                     doc="10 LT -> 1 LO only once the height stayed above liftoff_detect_m "
+                                         "this long (0: at the first measurement above; with slow, noisy "
+                                         "load fixes longer than their period, so one noisy fix is not a lift)")
     quad_pos_freq_rad_s: float = param(2.5, "rad/s", gt=0.0, le=50.0,
                                        doc="natural frequency of the quad position loop used in 9, 10, 12, 13")
     quad_pos_damping: float = param(1.0, "-", gt=0.0, le=10.0, doc="its damping ratio")

@@ -89,7 +89,7 @@ def companion_const(m: Mission) -> CompanionConst:
                      g.liftoff_detect_m, w * w, 2.0 * g.quad_pos_damping * w, g.quad_pos_ki_s3,
                      math.radians(g.max_tilt_deg),
                      g.settle_time_s, g.slack_drop_m, g.setdown_offset_m, g.move_speed_m_s,
-                     g.touchdown_speed_m_s, g.touchdown_time_s)
+                     g.touchdown_speed_m_s, g.touchdown_time_s, g.liftoff_confirm_s)
     blend = m.realistic if c.blend.enabled is None else c.blend.enabled
     accel_ref = m.realistic if c.filters.accel_source == "auto" else c.filters.accel_source == "reference"
     t_max = c.model.max_thrust_n

@@ -149,3 +149,53 @@ def test_paper_results_are_unchanged():
     assert s["max_psi_r"] == pytest.approx(0.06384297972921514, rel=1e-9)
     assert s["locations_visited"] == [1, 2, 4, 5, 6, 7, 8]
     assert "plant_model" not in s and math.isfinite(s["peak_moment_n_m"])
+
+
+def test_lift_off_needs_the_height_for_liftoff_confirm_s():
+    """10 LT -> 1 LO: one fix above ``liftoff_detect`` is not a lift when ``liftoff_confirm_s`` > 0;
+    the height held that long is."""
+    from companion import ground_ops as go
+    from mission.compile import companion_const
+
+    m = load_mission(EXAMPLES / "robustness.yaml")
+    gc = companion_const(m).ground
+    assert gc.liftoff_confirm_s == 0.15 and gc.liftoff_detect_m == 0.01
+    l, dt = m.vehicle.cable_length_m, 0.004
+    st = go.GroundState((0.0, 0.0, l), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0, 0.0, 0.0, (0.0, 0.0, 0.0))
+
+    def step(st, z_l, n=1):
+        loc = go.LT
+        for _ in range(n):
+            st, loc, _f = go.ground_step(st, go.LT, (0.0, 0.0, z_l), (0.0, 0.0, l + z_l), (0.0, 0.0, 0.0), 0.0,
+                                         (1.0, 0.0, 0.0), 0.42, l, 9.80665, dt, gc)
+            if loc != go.LT:
+                break
+        return st, loc
+
+    st, loc = step(st, 0.02, 25)  # a noisy fix held 0.1 s (a 10 Hz source) ...
+    assert loc == go.LT
+    st, loc = step(st, 0.0)  # ... and the next one back on the ground: still lifting
+    assert loc == go.LT and st.calm_s == 0.0
+    st, loc = step(st, 0.02, 40)  # above for 0.16 s: lift-off
+    assert loc == 1
+
+
+def test_a_noisy_slow_fix_no_longer_starts_the_load_law_on_a_resting_load():
+    """The robustness grid's point 6 (10 Hz, 1 cm, 50 ms load fixes through the EKF): with
+    ``liftoff_confirm_s`` 0 a fix 2 cm up (2 sigma) started LO while the load still rested; at
+    0.15 s (robustness.yaml) LO starts on a load in the air."""
+    from longline.tools import robustness as R
+
+    base = load_mission(EXAMPLES / "robustness.yaml")
+    assert base.companion.ground.liftoff_confirm_s == 0.15
+    p = R.points()[6]
+    lifted = {}
+    for confirm in (0.0, 0.15):
+        d = R.mission_of(base, p, "robust").model_dump(by_alias=False)
+        d.pop("schema_", None)
+        d["companion"]["ground"]["liftoff_confirm_s"] = confirm
+        r = sim.run(parse_mission(d, "p6"))
+        i1 = int(np.argmax(r.log[:, C["location"]] == 1))
+        lifted[confirm] = (r.log[i1, C["load_on_ground"]], r.log[i1, C["load_z_m"]])
+    assert lifted[0.0][0] == 1.0  # LO on a resting load
+    assert lifted[0.15][0] == 0.0 and lifted[0.15][1] > 0.0
