@@ -65,7 +65,7 @@ class FilterParams(Params):
         "auto", "-", doc="a of eqs (17), (26): the measured load acceleration (the paper's plant), "
                          "or the reference's p̈_ld + g e3 (a real vehicle: the measured one closes a "
                          "fast loop through the actuators; docs/control.md); auto: reference on the "
-                         "realistic plant")
+                         "realistic plant and for controller robust on any plant")
     cable_ff_tau_s: float = param(0.10, "s", ge=0.0, le=1.0,
                                   doc="dq_d/dt (eq 22) and d(omega_cd)/dt (eq 26)")
     attitude_ff_tau_s: float = param(0.02, "s", ge=0.0, le=1.0,

@@ -91,14 +91,17 @@ def companion_const(m: Mission) -> CompanionConst:
                      g.settle_time_s, g.slack_drop_m, g.setdown_offset_m, g.move_speed_m_s,
                      g.touchdown_speed_m_s, g.touchdown_time_s, g.liftoff_confirm_s)
     blend = m.realistic if c.blend.enabled is None else c.blend.enabled
-    accel_ref = m.realistic if c.filters.accel_source == "auto" else c.filters.accel_source == "reference"
+    rc = robust_const(c, m.realistic)  # issue 12: controller paper|robust
+    # auto: the reference's acceleration on the realistic plant and for the robust law on any plant
+    # (the measured one closes a fast loop through a delayed link: docs/robust-control.md §1)
+    accel_ref = ((m.realistic or rc.on) if c.filters.accel_source == "auto"
+                 else c.filters.accel_source == "reference")
     t_max = c.model.max_thrust_n
     if t_max is None:
         t_max = 4.0 * m.plant.rotors.max_thrust_per_rotor_n if m.realistic else math.inf
     return CompanionConst(tc, lc, c.filters.accel_tau_s, c.filters.cable_ff_tau_s,
                           c.filters.attitude_ff_tau_s, gc, blend, c.blend.omega_rad_s,
-                          c.blend.max_jerk_m_s3, t_max, accel_ref,
-                          robust_const(c, m.realistic))  # issue 12: controller paper|robust
+                          c.blend.max_jerk_m_s3, t_max, accel_ref, rc)
 
 
 def control_setup(m: Mission) -> ControlSetup:

@@ -270,15 +270,22 @@ def test_a_retransmitted_release_is_acknowledged_not_repeated(tmp_path):
 
 # ------------------------------------------------------------------------------ 4. the lossy flight
 
-@pytest.mark.parametrize("stem", ["firefighting", "firefighting-robust"])
+@pytest.mark.parametrize("stem", ["firefighting", "firefighting-robust", "firefighting+controller-robust"])
 def test_firefighting_through_10pc_loss_and_20ms_jitter_ends_landed_with_its_load(request, tmp_path, stem):
     """The issue's figure: 10 % loss and 20 ms ± 10 ms on both directions, real time (docs/faults.md
     says why not lockstep). Asserted: the flight ends by itself, landed and disarmed, with the load
     attached and released at most once; log and summary written. With the paper's tuning this
     delay is beyond what the law tolerates and the companion's safety rule aborts it after
-    take-off; the delay-tolerant tuning (firefighting-robust.yaml) must complete it.
-    Printed: the outcome, landing error, mass settling, proxy counters."""
+    take-off; the delay-tolerant tuning (firefighting-robust.yaml) must complete it, and so must
+    the ``robust`` controller with its defaults (``firefighting+controller-robust``: the same file
+    with ``companion.controller: robust``, issue 12). Printed: the outcome, landing error, mass
+    settling, proxy counters."""
     mission = EXAMPLES / f"{stem}.yaml"
+    if stem == "firefighting+controller-robust":
+        mission = tmp_path / "firefighting-controller-robust.yaml"
+        mission.write_text((EXAMPLES / "firefighting.yaml").read_text().replace("name: firefighting\n",
+                                                                                 "name: firefighting-controller-robust\n")
+                           + "companion:\n  controller: robust\n")
     rig = Rig(tmp_path, vehicle_name(request.node.name))
     out = tmp_path / "out"
     px = None
@@ -313,7 +320,7 @@ def test_firefighting_through_10pc_loss_and_20ms_jitter_ends_landed_with_its_loa
     REPORT[f"lossy_flight_{stem}"] = fig
     print(f"\n{stem}, 10 % loss + 20 ms ± 10 ms both ways:", json.dumps(fig))
     assert rc in (0, 1), rig.diag()
-    assert s["status"] in (("completed",) if stem == "firefighting-robust" else ("completed", "diverged")), \
+    assert s["status"] in (("completed",) if stem != "firefighting" else ("completed", "diverged")), \
         (s["status"], s.get("reason"), tail(comp.log, 4000))
     assert st["final"]["armed"] is False and st["final"]["pinned"] is True, st["final"]
     assert st["final"]["released_kg"] in (0.0, pytest.approx(0.04, abs=1e-6)), "released at most once"
