@@ -14,9 +14,10 @@ nothing to act on (eqs 11-12 assume a taut cable and a free load), so these loca
                speed) and climbs at ``takeup_climb``; → 10 when the cable is taut
                (``|p_q - p_l| ≥ l - taut_tolerance``)
  10     LT     lift: the reference holds the quad at ``l`` above the resting load and a thrust
-               ramp (``lift_ramp`` N/s) is added; → 1 LO when the load's height exceeds
-               ``liftoff_detect`` (for ``liftoff_confirm`` s: one noisy fix is not a lift). The vertical force beyond the model quad's weight at that
-               moment carries the load: m̂ starts from ``(F_z - m_q g) / g`` (projected on the
+               ramp (``lift_ramp`` N/s) is added; → 1 LO when the load's height has exceeded
+               ``liftoff_detect`` for ``liftoff_confirm`` s (one noisy slow fix is not a
+               lift). The vertical force beyond the model quad's weight at that moment carries
+               the load: m̂ starts from ``(F_z - m_q g) / g`` (projected on the
                estimator's bounds) and the paper's LO takes over from the load's measured state
  12     SL     set down (entered from 8 after the load rested ``settle_time``): the quad drops
                ``slack_drop`` straight down (the cable goes slack), then flies a straight line
