@@ -270,7 +270,13 @@ def test_vehicle_armed_on_the_ground_by_someone_else_is_busy_and_abort_disarms_i
 # ------------------------------------------------------------------------------ 4. router restart
 
 def test_zenoh_router_restart_mid_flight(rig, tmp_path):
-    mission = EXAMPLES / "paper-velocity.yaml"
+    # paper-velocity with a 30 m transit (8.7 m): at ~10x lockstep the 8.7 m flight ended ~2.7 s
+    # of wall time after 4 -> 5, once before the second router was up and reconnected (CI, session 8)
+    mission = tmp_path / "paper-velocity-long.yaml"
+    mission.write_text((EXAMPLES / "paper-velocity.yaml").read_text()
+                       .replace("landing_point: {x_m: 10.0,", "landing_point: {x_m: 31.0,")
+                       .replace("transit_end_m: 8.7", "transit_end_m: 30.0"))
+    assert "transit_end_m: 30.0" in mission.read_text() and "x_m: 31.0" in mission.read_text()
     out = tmp_path / "out"
     zport = free_tcp_port()
     ep = f"tcp/127.0.0.1:{zport}"
