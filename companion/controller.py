@@ -328,6 +328,7 @@ def robust_step(st, meas, dt_in, cc):
     w_cd = v.cross(q_d, qd.d)  # eq (22)
     wcd = deriv3_step(st.wcd if not gap else deriv3_init(w_cd), w_cd, dt, cc.cable_ff_tau_s)
     released, t_rel, off_p, off_v = rb.released, rb.t_rel, rb.off_p, rb.off_v
+    near_ground = auto.loc >= am.L_R0F and h_m <= rc.landing_freeze_m  # landing: the load at the ground
     if released:  # quad-only loop towards the virtual load's reference + l e3 (docs §6)
         t_rel = t_rel + dt
         decay = math.exp(-t_rel / rc.switch_tau_s)
@@ -340,7 +341,7 @@ def robust_step(st, meas, dt_in, cc):
         q_d = (0.0, 0.0, 1.0)
     else:
         u = control_force(meas.q, meas.w_c, a, mu_d, q_d, w_cd, wcd.d, lc).u
-        if not (auto.loc >= am.L_R0F and h_m <= rc.landing_freeze_m):  # not on a load touching down
+        if not near_ground:  # not on a load touching down (its height error would pull the cable)
             u = (u[0], u[1], u[2] + vertical_body_force(e_p[2], e_v[2], lc.m_q, lc.g, rc))
     r_d = desired_rotation(u, cc.traj.t)
     quat_d = v.mat_to_quat(r_d)
@@ -358,7 +359,7 @@ def robust_step(st, meas, dt_in, cc):
         airborne = h_m > cc.ground.liftoff_detect_m
         if not airborne or not go.taut(meas.p_l, meas.p_q, lc.l, cc.ground) or _ground_loc(auto.loc):
             frozen = True
-    touching = auto.loc >= am.L_R0F and auto.loc <= am.FA_HLZ and h_m <= rc.landing_freeze_m
+    touching = near_ground and auto.loc <= am.FA_HLZ
     if touching:
         frozen = True  # touching down: the cable unloads, the estimate says nothing (docs §5)
     if (sat > 0 and rate > 0.0) or (sat < 0 and rate < 0.0):

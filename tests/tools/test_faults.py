@@ -280,8 +280,9 @@ def test_firefighting_through_10pc_loss_and_20ms_jitter_ends_landed_with_its_loa
     the ``robust`` controller with its defaults (``firefighting+controller-robust``: the same file
     with ``companion.controller: robust``, issue 12). Printed: the outcome, landing error, mass
     settling, proxy counters."""
-    mission = EXAMPLES / f"{stem}.yaml"
-    if stem == "firefighting+controller-robust":
+    if stem != "firefighting+controller-robust":
+        mission = EXAMPLES / f"{stem}.yaml"
+    else:
         mission = tmp_path / "firefighting-controller-robust.yaml"
         mission.write_text((EXAMPLES / "firefighting.yaml").read_text().replace("name: firefighting\n",
                                                                                  "name: firefighting-controller-robust\n")
