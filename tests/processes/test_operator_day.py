@@ -370,15 +370,16 @@ def test_a_restarted_plant_is_a_new_vehicle_and_the_companion_is_ready_for_it(ri
 
 @pytest.mark.slow
 def test_a_companion_that_cannot_keep_up_warns_live_and_the_summary_says_overran(rig, tmp_path):
-    """The plant runs 12x faster than real time: the companion loses control periods. It warns
+    """The plant runs 20x faster than real time: the companion loses control periods. It warns
     (a Zenoh event of kind overrun, a line on stderr) and the summary records the late fraction,
     the worst lateness and the vehicle clock's rate; the status is not "completed"."""
     hop = write_mission(tmp_path / "hop.yaml", phases="transit", betas={"transit_end_m": 2.0})
     out = tmp_path / "out"
-    # 12x: 0.33 ms of wall time per 4 ms period. At 8x, once its start-up heap was frozen
-    # (docs/performance.md, "Session 6"), the companion kept up with 94-96 % of the periods; at
-    # 12x it skips 29-52 % and flies to the end (overran); at 20x it skips 95 % and diverges
-    rig.start_plant(hop, clock="speedup=12")
+    # 20x: 0.2 ms of wall time per 4 ms period, below the companion's ~0.28 ms of CPU a period
+    # (docs/performance.md). On session 6's machine it kept up with 94-96 % of the periods at 8x,
+    # skipped 29-52 % at 12x (overran) and 95 % at 20x (diverged); on session 8's it lost 3.6-11 %
+    # at 12x (CI once 3.6 %: under the 5 % limit, not overran), so 12x no longer proves an overrun
+    rig.start_plant(hop, clock="speedup=20")
     comp = rig.start_companion("--exit-when-done", "--out", str(out))
     obs = observer(rig)
     obs.wait_ready(timeout=600)  # a loaded machine: the companion's start-up takes minutes
