@@ -38,6 +38,7 @@ from companion.node.flight_busy import BusyMixin
 from companion.node.flight_commands import CommandsMixin
 from companion.node.flight_outcome import FlightEndMixin
 from companion.node.flights import ManyFlights
+from companion.node.law_box import LawBox
 from companion.node.lifecycle import BootWatch, OverrunMonitor
 from companion.node.mavlink_link import M, MavlinkLink
 from companion.node.measure import CABLE_ESTIMATORS, LoadMeasurement
@@ -64,13 +65,20 @@ from mission.compile import ControlSetup
 from mission.schema import Mission
 
 
+#: the phases in which the autopilot's reports are answered one by one (lockstep: spin for them)
+SPIN_PHASES = ("starting", "calibrating", "flying", "landing")
+
+
 class Companion(ManyFlights, CommandsMixin, BusyMixin, FlightEndMixin):
     def __init__(self, link: MavlinkLink, vehicle: str, profile: str = "longline",
                  rate_hz: float | None = None, out_dir: Path | None = None,
                  bus: Any = None, exit_when_done: bool = False,
                  log: Callable[[str], None] | None = None, load_rate_hz: float | None = None,
-                 load_key: str | None = None, set_params: bool = False, cable_estimator: str = "bridge"):
+                 load_key: str | None = None, set_params: bool = False, cable_estimator: str = "bridge",
+                 spin_s: float = 0.0):
         self.link = link
+        #: lockstep: poll the link this long for the next report before sleeping (longline.base.spin)
+        self.spin_s = spin_s
         self.vehicle = vehicle
         self.load_rate_hz = load_rate_hz
         if cable_estimator not in CABLE_ESTIMATORS:
@@ -88,7 +96,7 @@ class Companion(ManyFlights, CommandsMixin, BusyMixin, FlightEndMixin):
         self.mission: Mission | None = None
         self.setup: ControlSetup | None = None  # the mission's compiled law (mission.compile)
         self.max_thrust_n: float | None = None
-        self.cst = None
+        self.law: LawBox | None = None  # the flight's controller state, in compiled code (law_box)
         self.t0_us: int | None = None
         self.t_ctrl_us = -1
         # --out: one folder per flight and OUT/flights.csv; OUT itself for a one-flight process
@@ -190,7 +198,7 @@ class Companion(ManyFlights, CommandsMixin, BusyMixin, FlightEndMixin):
     # ---------------------------------------------------------------- the loop
     def step(self, timeout: float = 0.01) -> None:
         """One pass of the loop: receive (waiting up to ``timeout`` s), serve requests, tick."""
-        msgs = self.link.poll(timeout)
+        msgs = self.link.poll(timeout, self.spin_s if self.phase in SPIN_PHASES else 0.0)
         self._count_reports(msgs)  # the overrun monitor's reports (flights.py)
         self.apm.feed(msgs)
         self._serve_requests()
@@ -337,7 +345,7 @@ class Companion(ManyFlights, CommandsMixin, BusyMixin, FlightEndMixin):
     def _measure(self) -> Measurement | None:
         """The measurement for the latest quad state (``companion.node.measure``)."""
         f = self._last_sp.thrust_n if self._last_sp is not None else 0.0
-        m_hat = self.cst.m_hat if self.cst is not None else self.setup.m_hat0
+        m_hat = self.law.m_hat if self.law is not None else self.setup.m_hat0
         meas = self._meas.measure(self.link, self.mission.companion.model, f, m_hat)
         return meas if self.ap is None else self.ap.measurement(meas, f)
 
@@ -378,10 +386,10 @@ class Companion(ManyFlights, CommandsMixin, BusyMixin, FlightEndMixin):
         if self.phase == "starting":
             self._starting_step(meas, t_us, dt_c)
             return
-        dt = (t_us - self.t_ctrl_us) / 1e6 if self.cst is not None else dt_c
-        if self.cst is None:
+        dt = (t_us - self.t_ctrl_us) / 1e6 if self.law is not None else dt_c
+        if self.law is None:
             self.t0_us = t_us
-            self.cst = companion_init(meas, su.m_hat0, su.cc)
+            self.law = LawBox(meas, su.m_hat0, su.cc)
             self.record.open(self.mission, su.control_dt_s)
             self._overrun = OverrunMonitor(dt_c)
             self._overrun.start(t_us, time.monotonic())
@@ -397,7 +405,7 @@ class Companion(ManyFlights, CommandsMixin, BusyMixin, FlightEndMixin):
                 self._warn_overrun(warning)
         self.t_ctrl_us = t_us
         self._reports_rx = 0
-        self.cst, sp, dg = companion_step(self.cst, meas, dt, su.cc)
+        sp, dg = self.law.step(meas, dt)
         sp = self._headed(sp)  # a vehicle resting off the track keeps its heading (flights.py)
         self._send(t_us, sp)
         self._log_row(t_us, meas, sp, dg)

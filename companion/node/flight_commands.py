@@ -48,7 +48,7 @@ class CommandsMixin:
             self._begin_start()
             return "start accepted"
         if cmd == "release-load":
-            amount = rq.check_release(self.phase, args, self.cst.m_hat if self.cst is not None else None,
+            amount = rq.check_release(self.phase, args, self.law.m_hat if self.law is not None else None,
                                       self.mission, self.fired)  # 0.0: a full release
             self._release(amount, "command")
             self.record.mark_release(None)
@@ -78,7 +78,7 @@ class CommandsMixin:
         self.link.pending.clear()  # acknowledgements of an earlier flight say nothing about this one
         self.phase = "starting"
         self._offboard_ack = False
-        self.cst = None
+        self.law = None
         self.t0_us = None
         # nothing of an earlier flight (or of an earlier boot of the autopilot) is carried over
         self.t_ctrl_us = -1

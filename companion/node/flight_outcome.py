@@ -53,7 +53,7 @@ class FlightEndMixin:
             self.location = loc
         if self.ap is not None:
             self.ap.on_location(loc)
-        self.apm.flight_step(self.cst.auto.leg, loc, meas.p_l)
+        self.apm.flight_step(self.law.leg, loc, meas.p_l)
         if self.ap is not None and su.cc.ground.enabled and loc == ground_ops.QL:
             # the quad is ~0.3 m over the ground, beside the payload it set down: ArduPilot lands it
             self.status = "completed"

@@ -19,14 +19,16 @@ def run_companion(mavlink_url: str, vehicle: str, profile: str, mission: Mission
                   rate_hz: float | None = None, load_source: str = "odometry",
                   load_rate_hz: float | None = None, load_key: str | None = None,
                   signing_key: bytes | None = None, set_params: bool = False,
-                  rt_priority: int = 0, cable_estimator: str = "bridge") -> dict | None:
+                  rt_priority: int = 0, cable_estimator: str = "bridge", spin_us: int = 0) -> dict | None:
     """``set_params``: the companion may set the ArduPilot parameters it needs (GUID_OPTIONS bit
     3); also ``LONGLINE_SET_PARAMS=1``. An ArduPilot refusal (GUID_OPTIONS, no payload) raises
     ``RequestError`` once the process has ended (exit 2 from the CLI). ``rt_priority`` (1-99):
     the control loop (this, the main thread) under ``SCHED_FIFO``; refused, the flight goes on
     at normal priority with a warning, and summary.json's ``loop_priority`` says which it ran
     at (``longline.base.priority``, docs/performance.md "Session 6"). ``cable_estimator``:
-    between low-rate load reports, ``bridge`` (eq 12 forward) or ``ekf`` (docs/estimator.md)."""
+    between low-rate load reports, ``bridge`` (eq 12 forward) or ``ekf`` (docs/estimator.md).
+    ``spin_us``: in flight, poll the link this long for the next report before sleeping
+    (lockstep; ``longline.base.spin``, docs/performance.md "Spinning")."""
     from longline.base.priority import freeze_heap, realtime_this_thread, this_thread_policy
 
     warm_up(mission, ekf=cable_estimator == "ekf")
@@ -41,7 +43,7 @@ def run_companion(mavlink_url: str, vehicle: str, profile: str, mission: Mission
         bus = ZenohBus(vehicle, **zenoh_args)
     comp = Companion(link, vehicle, profile, rate_hz=rate_hz, out_dir=out_dir, bus=bus,
                      exit_when_done=exit_when_done, load_rate_hz=load_rate_hz, load_key=load_key,
-                     set_params=set_params, cable_estimator=cable_estimator)
+                     set_params=set_params, cable_estimator=cable_estimator, spin_s=spin_us / 1e6)
     if out_dir is not None:  # docs/companion.md "Flight folders"
         where = (f"the flight is written to {out_dir}" if exit_when_done else
                  f"each flight is written to a folder under {out_dir} (index {out_dir / 'flights.csv'})")
@@ -111,12 +113,18 @@ def warm_up(mission: Mission | None = None, ekf: bool = False) -> None:
         st = ce.est_predict(ce.est_init(c, 0.0, inp, meas.q, meas.w_c), 0.004, inp, c)
         st = ce.est_update_load_fix(st, 0.002, ce.LoadFix(meas.p_l, meas.v_l, True), c)
         ce.est_output(st, 0.004, c)
+    # the flight's own call of the law (companion.node.law_box): its typed list's first use compiles
+    # numba's list code for ~1 s, which must not be the first flying step
+    from companion.node.law_box import LawBox
+
+    LawBox(meas, 0.0, cc).step(meas, 0.004)
     if mission is not None:
         cc = companion_const(mission)
         meas = start_measurement(mission, cc)._replace(tension_n=1.0)
         st = companion_init(meas, 0.0, cc)
         for _ in range(2):
             st, sp, dg = companion_step(st, meas, 0.02, cc)
+        LawBox(meas, 0.0, cc).step(meas, 0.02)
         companion_row(0.0, meas, sp, dg, meas.p_q, meas.v_q, meas.w_c, math.nan, math.nan)
         from companion.node import ardupilot_link
 
@@ -137,14 +145,15 @@ def plant_config_for(m: Mission) -> dict:
 
 
 def fly(mission_path: Path, m: Mission, out: Path, realtime: bool, port: int, vehicle: str,
-        signing_key_file: Path | None = None, rt_priority: int = 0) -> dict | None:
+        signing_key_file: Path | None = None, rt_priority: int = 0, spin_us: int = 0) -> dict | None:
     """Plant and companion as separate processes on loopback; returns the companion's summary.
 
     The children run with ``python -P`` so that a ``mission/`` folder in the working directory
     (e.g. a copy of the examples) cannot shadow the installed ``mission`` package. A signing
     key reaches them through the environment, never their command line: ``signing_key_file``
     as ``LONGLINE_MAVLINK_KEY_FILE``, else whatever key variable this process has.
-    ``rt_priority``: both loops under ``SCHED_FIFO`` (``--rt-priority``)."""
+    ``rt_priority``: both loops under ``SCHED_FIFO`` (``--rt-priority``). ``spin_us``: both poll
+    for each other's datagrams that long before sleeping (lockstep only, ``--spin-us``)."""
     from longline.base.signing import ENV_KEY, ENV_KEY_FILE
 
     out.mkdir(parents=True, exist_ok=True)
@@ -155,6 +164,7 @@ def fly(mission_path: Path, m: Mission, out: Path, realtime: bool, port: int, ve
         env[ENV_KEY_FILE] = str(Path(signing_key_file).resolve())
     clock = "realtime" if realtime else "lockstep"
     rt = ["--rt-priority", str(rt_priority)] if rt_priority else []
+    rt += ["--spin-us", str(spin_us)] if spin_us else []
     plant = subprocess.Popen([sys.executable, "-P", "-m", "longline", "plant", "--mavlink", f"udpin://127.0.0.1:{port}",
                               "--clock", clock, "--config", str(out / "plant-config.json"),
                               "--tlog", str(out / "plant.tlog"), "--stats", str(out / "plant-stats.json"), *rt],

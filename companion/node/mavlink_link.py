@@ -37,6 +37,7 @@ from companion.ardupilot import terrain_data_replies  # noqa: E402
 from longline.base import frames  # noqa: E402
 from longline.base import mavwire as mw  # noqa: E402
 from longline.base import signing as sg  # noqa: E402
+from longline.base.spin import spin_recvfrom  # noqa: E402
 from longline.base.geodetic import GeoOrigin, geodetic_to_ned_m  # noqa: E402
 
 M = mavutil.mavlink
@@ -226,12 +227,16 @@ class MavlinkLink:
         self._stream_t_us: dict[int, int] = {}
         #: the fast receive and send paths (unsigned UDP; docs/performance.md)
         self._fast = signing_key is None and isinstance(self.conn, mavutil.mavudp)
+        #: a spin reads the socket itself: only where mavudp.recv keeps no peer bookkeeping (udpout)
+        self._spinnable = self._fast and not self.conn.udp_server and not self.conn.broadcast
 
     # ------------------------------------------------------------------ receive
-    def poll(self, timeout: float) -> list[Any]:
-        """Receive what is there (waiting up to ``timeout`` s for the first frame)."""
+    def poll(self, timeout: float, spin_s: float = 0.0) -> list[Any]:
+        """Receive what is there (waiting up to ``timeout`` s for the first frame). ``spin_s``: on
+        an unsigned ``udpout`` link, first poll the socket that long (lockstep,
+        ``longline.base.spin``); elsewhere it is ignored."""
         if self._fast:
-            return self._poll_fast(timeout)
+            return self._poll_fast(timeout, spin_s if self._spinnable else 0.0)
         out = []
         msg = self.conn.recv_match(blocking=True, timeout=max(0.0, timeout))
         while msg is not None:
@@ -241,13 +246,19 @@ class MavlinkLink:
         self._retry_commands()
         return out
 
-    def _poll_fast(self, timeout: float) -> list[Any]:
+    def _poll_fast(self, timeout: float, spin_s: float = 0.0) -> list[Any]:
         """``poll`` on an unsigned UDP link (docs/performance.md): a blocking ``select`` for the first
         datagram, then every datagram there; the state messages (``_FAST_RX``) are unpacked by
         ``longline.base.mavwire``, the frames the companion never reads (``_SKIP``) are dropped
         unparsed, everything else goes through pymavlink's parser as before."""
         conn, out = self.conn, []
-        if timeout > 0:
+        first = None
+        if timeout > 0 and spin_s > 0:
+            try:
+                first = spin_recvfrom(conn.port, spin_s)
+            except OSError:  # (what mavudp.recv raises too: the caller's error)
+                first = None
+        if timeout > 0 and first is None:
             try:
                 select.select([conn.port], [], [], timeout)
             except InterruptedError:
@@ -255,7 +266,7 @@ class MavlinkLink:
         mav = conn.mav
         skip = _SKIP_ATTITUDE if self.view.att_src == "quaternion" else _SKIP
         for _ in range(1000):
-            data = conn.recv()
+            data, first = (conn.recv() if first is None else first[0]), None
             if not data:
                 break
             for msgid, sysid, compid, payload, frame in mw.split(data, _FAST_EXTRA, _FAST_SIZE):

@@ -16,6 +16,8 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
+from longline.base.spin import MAX_SPIN_US
+
 err = Console(stderr=True, highlight=False)
 out = Console(highlight=False, width=None if sys.stdout.isatty() else 160)
 
@@ -53,6 +55,10 @@ def _out_dir(path: Path) -> Path:
     return path
 
 
+SpinUs = Annotated[int, typer.Option(
+    "--spin-us", min=0, max=MAX_SPIN_US, help="lockstep: wait for the peer's next datagram by polling the socket this "
+    "long before sleeping (µs; 0: off). Saves a wake-up per control period when the peer answers within it, "
+    "and holds a core while it waits. docs/performance.md \"Spinning\"")]
 RtPriority = Annotated[int, typer.Option(
     "--rt-priority", min=0, max=99, help="run the control loop under SCHED_FIFO at this priority (1-99; 0: off), "
     "as autopilots run theirs: nothing else on the cores can delay it. Needs root or CAP_SYS_NICE; refused, "

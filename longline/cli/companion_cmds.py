@@ -11,8 +11,9 @@ from typing import Annotated, Optional
 import typer
 from rich.markup import escape
 
+from longline.base.spin import LOCKSTEP_SPIN_US, MAX_SPIN_US
 from longline.cli.common import (EXIT_BAD_INPUT, EXIT_FLIGHT_FAILED, EXIT_OK, RtPriority,
-                                 SigningKeyFile, ZenohConfig, ZenohCredentials, ZenohEndpoint, _load,
+                                 SigningKeyFile, SpinUs, ZenohConfig, ZenohCredentials, ZenohEndpoint, _load,
                                  _load_for_mavlink, _out_dir, _signing_key, _zenoh_args, err, out)
 
 
@@ -53,6 +54,7 @@ def companion(
     set_params: Annotated[bool, typer.Option("--set-params", help="ardupilot: set the parameters the companion needs (GUID_OPTIONS bit 3, thrust as thrust) instead of refusing to fly without them (docs/ardupilot.md)")] = False,
     rt_priority: RtPriority = 0,
     cable_estimator: Annotated[CableEstimator, typer.Option(help="between low-rate load reports: bridge — eq (12) forward from the last report; ekf — the cable-state EKF, each report fused at its stamp (docs/estimator.md)")] = CableEstimator.bridge,
+    spin_us: SpinUs = 0,
 ) -> None:
     """Run the companion: fly missions against a MAVLink autopilot; Zenoh for telemetry and commands."""
     from companion.node.flight import RequestError
@@ -80,7 +82,7 @@ def companion(
                                rate_hz=rate_hz, load_source=load_source.value, load_rate_hz=load_rate_hz,
                                load_key=load_key, signing_key=key.secret if key is not None else None,
                                set_params=set_params, rt_priority=rt_priority,
-                               cable_estimator=cable_estimator.value)
+                               cable_estimator=cable_estimator.value, spin_us=spin_us)
     except RequestError as e:
         err.print(f"[red]error:[/red] {escape(str(e))}")
         raise typer.Exit(EXIT_BAD_INPUT) from None
@@ -97,12 +99,22 @@ def fly(
     vehicle: Annotated[Optional[str], typer.Option(help="vehicle name on Zenoh (default: fly-PORT)")] = None,
     signing_key_file: SigningKeyFile = None,
     rt_priority: RtPriority = 0,
+    spin_us: Annotated[Optional[int], typer.Option(
+        "--spin-us", min=0, max=MAX_SPIN_US, help="lockstep: both processes poll for each other's datagrams this "
+        f"long before sleeping (µs; default {LOCKSTEP_SPIN_US} in lockstep, 0 with --rt-priority: a real-time loop "
+        "that spins keeps the cores from every other thread; 0: off; real time: 0 only). "
+        "docs/performance.md \"Spinning\"")] = None,
 ) -> None:
     """Fly a mission end to end: the plant and the companion as separate processes (MAVLink on
     loopback, Zenoh in peer mode), lockstep by default. With a signing key both sign and verify
     (the key reaches them through the environment, never their command line)."""
     from companion.node.main import fly as do_fly
 
+    if realtime and spin_us:
+        err.print(f"[red]error:[/red] --spin-us {spin_us}: only in lockstep (in real time a report is due every period)")
+        raise typer.Exit(EXIT_BAD_INPUT)
+    if spin_us is None:
+        spin_us = 0 if realtime or rt_priority else LOCKSTEP_SPIN_US
     _signing_key(signing_key_file)  # a bad key exits 2 here, before anything starts
     m = _load_for_mavlink(mission)
     _out_dir(out_dir)
@@ -117,7 +129,7 @@ def fly(
         raise typer.Exit(EXIT_BAD_INPUT)
     t0 = time.perf_counter()
     s = do_fly(mission, m, out_dir, realtime, port, vehicle or f"fly-{port}", signing_key_file=signing_key_file,
-              rt_priority=rt_priority)
+              rt_priority=rt_priority, spin_us=spin_us)
     if s is None:
         err.print("[red]error:[/red] the flight produced no summary (see plant.log)")
         raise typer.Exit(EXIT_FLIGHT_FAILED)

@@ -9,7 +9,7 @@ from typing import Annotated, Optional
 import typer
 from rich.markup import escape
 
-from longline.cli.common import (EXIT_BAD_INPUT, RtPriority, SigningKeyFile, _signing_key, err)
+from longline.cli.common import (EXIT_BAD_INPUT, RtPriority, SigningKeyFile, SpinUs, _signing_key, err)
 
 
 def plant(
@@ -24,6 +24,7 @@ def plant(
     signing_key_file: SigningKeyFile = None,
     model: Annotated[Optional[str], typer.Option(help="plant model: paper | realistic (overrides the config's realism.model; docs/plant-realistic.md)")] = None,
     rt_priority: RtPriority = 0,
+    spin_us: SpinUs = 0,
 ) -> None:
     """Run the SITL plant: a MAVLink 2 vehicle (PX4-like) flying the paper's physics (or the realistic model)."""
     from sitl_plant.server.config import load_plant_config
@@ -36,7 +37,7 @@ def plant(
         if duration_s is not None and not (math.isfinite(duration_s) and duration_s > 0):
             raise ValueError(f"--duration-s {duration_s}: must be a positive number")
         server = PlantServer(cfg, mavlink, clk, tlog=tlog, duration_s=duration_s, stats_path=stats,
-                             signing_key=key.secret if key is not None else None)
+                             signing_key=key.secret if key is not None else None, spin_us=spin_us)
     except (ValueError, UrlError, OSError) as e:
         err.print(f"[red]error:[/red] {escape(str(e))}")
         raise typer.Exit(EXIT_BAD_INPUT) from None

@@ -42,6 +42,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 from longline.base import signing as sg  # noqa: E402
+from longline.base.spin import spin_recvfrom, spin_us_error  # noqa: E402
 from sitl_plant import autopilot as ap  # noqa: E402
 from sitl_plant.params import PlantConfig, attitude_const, plant_const, realism_const  # noqa: E402
 from sitl_plant.server.commands import RETRANSMIT_WINDOW_S, Commands  # noqa: E402,F401
@@ -96,9 +97,15 @@ class PlantServer(Receive, Sensing, Commands, Parameters):
     def __init__(self, cfg: PlantConfig, urls: list[str], clock: Clock, tlog: Path | None = None,
                  duration_s: float | None = None, stats_path: Path | None = None,
                  start_unix_us: int | None = None, log: Callable[[str], None] | None = None,
-                 signing_key: bytes | None = None):
+                 signing_key: bytes | None = None, spin_us: int = 0):
         self.cfg = cfg
         self.clock = clock
+        if spin_us and clock.mode != "lockstep":
+            raise ValueError(f"--spin-us {spin_us}: only with --clock lockstep (in real time a report is due every period)")
+        why = spin_us_error(spin_us)
+        if why is not None:
+            raise ValueError(why)
+        self.spin_s = spin_us / 1e6  # lockstep: poll for the setpoint this long before select
         self.links = [Link.open(u) for u in urls]
         self.duration_us = None if duration_s is None else int(duration_s * 1e6)
         self.stats_path = stats_path
@@ -277,8 +284,19 @@ class PlantServer(Receive, Sensing, Commands, Parameters):
                 self.next_due[mid] = nd if nd > t else (t // iv + 1) * iv
 
     # ------------------------------------------------------------------ input
-    def poll(self, timeout: float) -> None:
+    def poll(self, timeout: float, spin_s: float = 0.0) -> None:
+        """Handle what the links received, waiting up to ``timeout`` s for it; ``spin_s``: first
+        poll the (single) link's socket that long (lockstep, ``longline.base.spin``)."""
         socks = [lk.sock for lk in self.links]
+        if spin_s > 0.0 and len(self.links) == 1:
+            lk = self.links[0]
+            try:
+                got = spin_recvfrom(lk.sock, spin_s)
+            except OSError:
+                got = None
+            if got is not None:
+                self._batched(self._receive, lk, got[1], got[0])
+                timeout = 0.0  # then whatever else is there
         try:
             ready, _, _ = select.select(socks, [], [], max(0.0, timeout))
         except InterruptedError:
@@ -389,7 +407,7 @@ class PlantServer(Receive, Sensing, Commands, Parameters):
 
     def _run_lockstep(self) -> None:
         while self._running:
-            self.poll(0.05)
+            self.poll(0.05, self.spin_s if self.st.armed else 0.0)
             now = time.monotonic()
             flying = self.st.armed and not self.st.pinned
             if flying and now - self._last_setpoint_wall > self.cfg.lockstep_timeout_s:

@@ -358,6 +358,11 @@ BAD_FLAGS = {
     "sim-without-mission": (["sim", "--out", "{out}"], "Missing argument"),
     "unknown-command": (["fly", str(EXAMPLES / "paper-mass.yaml")], "fly"),
     "unknown-option": (["validate", "--strict", str(EXAMPLES / "paper-mass.yaml")], "--strict"),
+    # spinning (docs/performance.md "Spinning") is for lockstep only, and bounded
+    "fly-realtime-spin": (["fly", str(EXAMPLES / "paper-mass.yaml"), "--out", "{out}", "--realtime", "--spin-us", "500"],
+                          "--spin-us 500: only in lockstep"),
+    "plant-realtime-spin": (["plant", "--clock", "realtime", "--spin-us", "500"], "--spin-us 500: only with --clock lockstep"),
+    "companion-spin-negative": (["companion", "--spin-us", "-5"], "--spin-us"),
 }
 
 

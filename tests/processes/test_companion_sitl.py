@@ -124,6 +124,32 @@ def test_fly_lockstep_lands_and_agrees_with_the_in_process_simulator(tmp_path):
     assert tlog.is_file() and tlog.stat().st_size > 0
 
 
+def test_fly_spin_changes_nothing_but_the_speed(tmp_path):
+    """``longline fly`` spins in lockstep by default (docs/performance.md "Spinning"): the flight
+    with ``--spin-us 0`` is the same flight, row for row (but the plant's 5 Hz tension and true
+    mass, whose phase against the control periods is set at start-up by wall time)."""
+    path = EXAMPLES / "paper-mass.yaml"
+    runs = {}
+    for name, extra in (("spin", []), ("nospin", ["--spin-us", "0"])):
+        out = tmp_path / name
+        res = cli("fly", str(path), "--out", str(out), "--port", str(free_udp_port()), *extra, timeout=300)
+        assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-3000:] + tail(out / "plant.log")
+        with open(out / "log.csv") as fh:
+            rows = list(csv.reader(fh))
+        runs[name] = (json.loads((out / "summary.json").read_text()), rows)
+    (sa, ra), (sb, rb) = runs["spin"], runs["nospin"]
+    print(f"\nlockstep real-time factor: spin {sa['vehicle_clock_rate']:.1f}x, no spin {sb['vehicle_clock_rate']:.1f}x")
+    REPORT["fly_spin_rtf"] = (sa["vehicle_clock_rate"], sb["vehicle_clock_rate"])
+    for k in ("status", "stable", "landing_error_m", "locations_visited", "sim_time_s", "mass_final_estimate_kg",
+              "max_load_pos_err_m", "max_psi_q", "peak_thrust_n"):
+        assert sa[k] == sb[k], (k, sa[k], sb[k])
+    head = ra[0]
+    assert head == rb[0] and len(ra) == len(rb) > 5000
+    keep = [i for i, n in enumerate(head) if n not in ("tension_n", "mass_true_kg")]
+    for i, (x, y) in enumerate(zip(ra, rb)):
+        assert [x[j] for j in keep] == [y[j] for j in keep], f"log row {i} differs"
+
+
 def test_px4_profile_flies_the_plant_in_its_px4_dialect(tmp_path):
     """Issue 13 item 7: no PX4 binary builds here, so ``--autopilot px4`` (OFFBOARD, AUTO.LOITER,
     MAV_CMD_NAV_LAND, the thrust scale ``m_q g / MPC_THR_HOVER`` read from the vehicle) flies

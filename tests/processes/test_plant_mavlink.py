@@ -637,7 +637,9 @@ def state_sequence(tlog: Path, t_end_us: int) -> list[tuple[tuple, bytes, tuple]
 
 
 def test_lockstep_runs_are_identical(plants):
-    runs = [plants("lockstep"), plants("lockstep")]  # start both at once: their start-ups overlap
+    # start both at once: their start-ups overlap; the second polls for each setpoint before it
+    # sleeps (--spin-us, docs/performance.md "Spinning"): the same states, only sooner
+    runs = [plants("lockstep"), plants("lockstep", ["--spin-us", "2000"])]
     walls = [fly_lockstep(p) for p in runs]
     stats = [stop_plant(p) for p in runs]
     speeds = [LS_END_US / 1e6 / w for w in walls]

@@ -261,7 +261,7 @@ class CompanionRig:
                 self.send(ap.command_ack_encode(c, 0, 0, 0, 1, 191).pack(ap))
             self.send(*self.state(t_ms))
             self.sync()
-            if self.comp.phase == "flying" and self.comp.cst is not None:
+            if self.comp.phase == "flying" and self.comp.law is not None:
                 break
         return t_ms
 
