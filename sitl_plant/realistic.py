@@ -44,6 +44,7 @@ from longline.base.jit import njit
 from longline.base.rng import RngState, rng_init, rng_normal3
 from longline.base.vec import Quat, Vec3
 from longline.base.cable import cable_state
+from sitl_plant.dynamics import quad_position, quad_velocity, tension
 from sitl_plant.payload import M_MIN_KG, detached  # a load of mass 0 is detached (full release)
 
 M_DRAG_KG = 1e-6  # below this load mass the load has no drag (it would be stiff)
@@ -408,6 +409,17 @@ def real_specific_force(s, m_l, c):
         d = v.sub(s.p_q, s.p_l)
         force = v.axpy(-t / v.norm(d), d, force)
     return v.mat_t_vec(r, v.scale(1.0 / c.m_q, force))
+
+
+@njit
+def paper_reading(s, f, m_l, c):
+    """The exact ``SensorReading`` of the paper plant's state ``s`` under thrust ``f`` [N]: the
+    specific force on the quad ``(u - T q) / m_q`` in the body frame, the tension of eq (11)."""
+    r = v.quat_to_mat(s.quat)
+    t_n = tension(s, f, m_l, c)
+    force = v.sub(v.scale(f, v.mat_col(r, 2)), v.scale(t_n, s.q))
+    acc_b = v.scale(1.0 / c.m_q, v.mat_t_vec(r, force))
+    return SensorReading(quad_position(s, c), quad_velocity(s, c), s.quat, s.w_q, acc_b, s.p_l, s.v_l, t_n)
 
 
 @njit

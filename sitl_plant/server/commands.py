@@ -29,28 +29,28 @@ class Commands:
             self._rejected("SET_ATTITUDE_TARGET for another vehicle")
             return
         mask = msg.type_mask
-        q = tuple(float(x) for x in msg.q)
-        rates = (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate)
-        if not all(math.isfinite(x) for x in (*q, *rates, msg.thrust)):
+        q0, q1, q2, q3 = (float(x) for x in msg.q)  # (written out: this runs every control period)
+        wr, wp, wy, thr = msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate, msg.thrust
+        fin = math.isfinite
+        if not (fin(q0) and fin(q1) and fin(q2) and fin(q3) and fin(wr) and fin(wp) and fin(wy) and fin(thr)):
             self._rejected("SET_ATTITUDE_TARGET with NaN/inf")
             return
         att_ignored = bool(mask & mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE)
-        nq = math.sqrt(sum(x * x for x in q))
+        nq = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
         if not att_ignored and not 0.9 <= nq <= 1.1:
             self._rejected(f"SET_ATTITUDE_TARGET |q| = {nq:.3g}")
             return
-        if any(abs(x) > 50.0 for x in rates):
+        if abs(wr) > 50.0 or abs(wp) > 50.0 or abs(wy) > 50.0:
             self._rejected("SET_ATTITUDE_TARGET body rate > 50 rad/s")
             return
         thr_ignored = bool(mask & mavlink.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE)
-        if not thr_ignored and not 0.0 <= msg.thrust <= 1.0:
-            self._rejected(f"SET_ATTITUDE_TARGET thrust {msg.thrust:.3g} outside 0..1")
+        if not thr_ignored and not 0.0 <= thr <= 1.0:
+            self._rejected(f"SET_ATTITUDE_TARGET thrust {thr:.3g} outside 0..1")
             return
-        w_frd = tuple(0.0 if mask & bit else r for bit, r in zip(
-            (mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE,
-             mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE,
-             mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE), rates))
-        quat = None if att_ignored else frames.quat_world_flu_from_ned_frd(tuple(x / nq for x in q))
+        w_frd = (0.0 if mask & mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE else wr,
+                 0.0 if mask & mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE else wp,
+                 0.0 if mask & mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE else wy)
+        quat = None if att_ignored else frames.quat_world_flu_from_ned_frd((q0 / nq, q1 / nq, q2 / nq, q3 / nq))
         prev = self.st.sp
         thrust_n = (prev.thrust_n if prev else 0.0) if thr_ignored else msg.thrust * self.c.mp.max_thrust_n
         sp = ap.Setpoint(quat, frames.flu_from_frd(w_frd), thrust_n, self.st.t_us)

@@ -177,11 +177,12 @@ class PlantServer(Receive, Sensing, Commands, Parameters):
 
     def _send_buf(self, buf: bytes, dest: tuple[Link, tuple[str, int]] | None = None) -> None:
         """One frame to ``dest`` or to every peer; inside :meth:`_batched` the frames for every peer
-        are collected and go out together (one datagram, docs/performance.md)."""
-        self._write_tlog(buf)
+        are collected and go out together (one datagram, docs/performance.md); they enter the
+        tlog when they leave (after the lockstep peer has its state, not before)."""
         if dest is None and self._batch is not None:
             self._batch.append(buf)
             return
+        self._write_tlog(buf)
         now = time.monotonic()
         targets = [dest] if dest else [(lk, a) for lk in self.links for a in lk.destinations(now)]
         for lk, addr in targets:
@@ -220,6 +221,8 @@ class PlantServer(Receive, Sensing, Commands, Parameters):
                             self.stats.tx_frames += len(chunk)
                         except OSError:
                             pass
+                for f in frames_:
+                    self._write_tlog(f)
 
     def statustext(self, severity: int, text: str) -> None:
         self.send(AUTOPILOT_COMP, mavlink.MAVLink_statustext_message(severity, text[:50].encode()))

@@ -7,11 +7,9 @@ from __future__ import annotations
 from collections import deque
 from typing import Any
 
-from longline.base import vec as v
 from longline.base.rng import rng_init
-from sitl_plant.dynamics import quad_position, quad_velocity, tension
 from sitl_plant.params import PlantConfig, sensor_const, sensors_on
-from sitl_plant.realistic import SensorReading, real_reading, sense
+from sitl_plant.realistic import SensorReading, paper_reading, real_reading, sense
 
 
 class Sensing:
@@ -33,15 +31,7 @@ class Sensing:
         st, c = self.st, self.c
         if st.real is not None:
             return real_reading(st.real, st.m_l, c.rc)
-        s = st.plant
-        # specific force on the quad: (u - T q) / m_q, in the body frame
-        r = v.quat_to_mat(s.quat)
-        f = st.last_thrust_n
-        t_n = tension(s, f, st.m_l, c.pc)
-        force = v.sub(v.scale(f, v.mat_col(r, 2)), v.scale(t_n, s.q))
-        acc_b = v.scale(1.0 / c.pc.m_q, v.mat_t_vec(r, force))
-        return SensorReading(quad_position(s, c.pc), quad_velocity(s, c.pc), s.quat, s.w_q, acc_b, s.p_l, s.v_l,
-                             t_n)
+        return paper_reading(st.plant, st.last_thrust_n, st.m_l, c.pc)  # one compiled call
 
     def reading(self) -> SensorReading:
         """What the telemetry reports now: exact (paper plant, sensors off), else the reading
