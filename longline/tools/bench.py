@@ -176,20 +176,22 @@ def signing_costs(n: int, repeat: int = 5) -> dict[str, float]:
 BENCH_RT_PRIORITY = 50
 
 
-def stack(realtime: bool, mission: str = "paper-mass", rt_priority: int = 0) -> dict[str, Any]:
+def stack(realtime: bool, mission: str = "paper-mass", rt_priority: int = 0, spin_us: int | None = None) -> dict[str, Any]:
     """One ``longline fly`` of an example mission (plant and companion as processes on loopback
     UDP): lockstep — its real-time factor (vehicle seconds per wall second over the flight) and
     the CPU seconds both processes spent per flown second; realtime — the fraction of late
     control periods and the setpoint age (the plant's wall time from sending a load state to
     receiving the setpoint that answers it), docs/performance.md. ``rt_priority``: both loops
     under ``SCHED_FIFO`` (figures named ``realtime_fifo_*``; ``*_loop_priority`` says whether it
-    was granted)."""
-    mode = ("realtime" if realtime else "lockstep") + ("_fifo" if rt_priority else "")
+    was granted). ``spin_us``: ``longline fly --spin-us`` (None: its default; 0 names the figures
+    ``lockstep_nospin_*``, docs/performance.md "Spinning")."""
+    mode = ("realtime" if realtime else "lockstep") + ("_fifo" if rt_priority else "") + ("_nospin" if spin_us == 0 else "")
     with tempfile.TemporaryDirectory() as d:
         # the CLI in a child process: the flight's own output stays out of this one's (--json)
         subprocess.run([sys.executable, "-P", "-m", "longline", "fly", str(EXAMPLES / f"{mission}.yaml"), "--out", d]
                        + (["--realtime"] if realtime else [])
-                       + (["--rt-priority", str(rt_priority)] if rt_priority else []), capture_output=True, text=True)
+                       + (["--rt-priority", str(rt_priority)] if rt_priority else [])
+                       + (["--spin-us", str(spin_us)] if spin_us is not None else []), capture_output=True, text=True)
         s, ps = {}, {}
         for name, into in (("summary.json", s), ("plant-stats.json", ps)):
             try:
@@ -222,6 +224,10 @@ def run(quick: bool = False) -> dict[str, Any]:
     res.update(mission_rtf(1 if quick else 3))
     res.update(sweep_wall())
     res.update(stack(realtime=False))
+    if not quick:  # the same flight, each process sleeping in select for the other (side by side)
+        res.update(stack(realtime=False, spin_us=0))
+        a, b = res.get("lockstep_realtime_factor"), res.get("lockstep_nospin_realtime_factor")
+        res["lockstep_spin_speedup"] = a / b if a and b else None
     if not quick:  # the real-time flight at normal priority, then with both loops under SCHED_FIFO
         res.update(stack(realtime=True))
         res.update(stack(realtime=True, rt_priority=BENCH_RT_PRIORITY))
