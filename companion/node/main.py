@@ -153,7 +153,8 @@ def fly(mission_path: Path, m: Mission, out: Path, realtime: bool, port: int, ve
     key reaches them through the environment, never their command line: ``signing_key_file``
     as ``LONGLINE_MAVLINK_KEY_FILE``, else whatever key variable this process has.
     ``rt_priority``: both loops under ``SCHED_FIFO`` (``--rt-priority``). ``spin_us``: both poll
-    for each other's datagrams that long before sleeping (lockstep only, ``--spin-us``)."""
+    for each other's datagrams that long before sleeping (lockstep only, ``--spin-us``), each on a
+    CPU of its own (``--cpu``) where this process may use two."""
     from longline.base.signing import ENV_KEY, ENV_KEY_FILE
 
     out.mkdir(parents=True, exist_ok=True)
@@ -165,14 +166,20 @@ def fly(mission_path: Path, m: Mission, out: Path, realtime: bool, port: int, ve
     clock = "realtime" if realtime else "lockstep"
     rt = ["--rt-priority", str(rt_priority)] if rt_priority else []
     rt += ["--spin-us", str(spin_us)] if spin_us else []
+    # spinning: the two processes each on a core of its own, where there are two (docs/performance.md)
+    from longline.base.priority import allowed_cpus
+
+    cpus = allowed_cpus()
+    pin = (["--cpu", str(cpus[0])], ["--cpu", str(cpus[1])]) if spin_us and len(cpus) >= 2 else ([], [])
     plant = subprocess.Popen([sys.executable, "-P", "-m", "longline", "plant", "--mavlink", f"udpin://127.0.0.1:{port}",
                               "--clock", clock, "--config", str(out / "plant-config.json"),
-                              "--tlog", str(out / "plant.tlog"), "--stats", str(out / "plant-stats.json"), *rt],
+                              "--tlog", str(out / "plant.tlog"), "--stats", str(out / "plant-stats.json"), *rt, *pin[0]],
                              env=env, stdout=open(out / "plant.log", "w"), stderr=subprocess.STDOUT)
     try:
         comp = subprocess.run([sys.executable, "-P", "-m", "longline", "companion", "--mavlink",
                                f"udpout://127.0.0.1:{port}", "--vehicle", vehicle, "--autopilot", "longline",
-                               "--mission", str(mission_path), "--start", "--exit-when-done", "--out", str(out), *rt],
+                               "--mission", str(mission_path), "--start", "--exit-when-done", "--out", str(out), *rt,
+                               *pin[1]],
                               env=env)
         if comp.returncode not in (0, 1):
             raise RuntimeError(f"companion exited with {comp.returncode}")

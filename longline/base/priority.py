@@ -83,6 +83,25 @@ def realtime_this_thread(priority: int) -> str | None:
         return f"SCHED_FIFO refused: {e.strerror or e}"
 
 
+def allowed_cpus() -> list[int]:
+    """The CPUs this process may run on (its affinity mask; every CPU where there is none)."""
+    if hasattr(os, "sched_getaffinity"):
+        return sorted(os.sched_getaffinity(0))
+    return list(range(os.cpu_count() or 1))
+
+
+def pin_this_process(cpu: int) -> None:
+    """Run the calling thread, and every thread it starts after this, on CPU ``cpu`` only
+    (``--cpu``: call it before any thread is started). In lockstep with ``--spin-us`` each of the
+    two spinning processes then has a core of its own (docs/performance.md "Spinning"). Raises
+    ``ValueError`` naming the CPUs allowed when ``cpu`` is not one of them."""
+    cpus = allowed_cpus()
+    if cpu not in cpus:
+        raise ValueError(f"--cpu {cpu}: this process may run on CPU {', '.join(map(str, cpus))} only")
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {cpu})
+
+
 @contextmanager
 def at_normal_priority() -> Iterator[None]:
     """The calling thread under ``SCHED_OTHER`` for the block, then back under its real-time

@@ -59,6 +59,24 @@ SpinUs = Annotated[int, typer.Option(
     "--spin-us", min=0, max=MAX_SPIN_US, help="lockstep: wait for the peer's next datagram by polling the socket this "
     "long before sleeping (µs; 0: off). Saves a wake-up per control period when the peer answers within it, "
     "and holds a core while it waits. docs/performance.md \"Spinning\"")]
+PinCpu = Annotated[Optional[int], typer.Option(
+    "--cpu", min=0, help="run this process on CPU N only (in lockstep with --spin-us, the plant and the companion "
+    "each on a core of its own: longline fly does it). docs/performance.md \"Spinning\"")]
+
+
+def _pin_cpu(cpu: Optional[int]) -> None:
+    """``--cpu``: first thing, before any thread starts (a thread inherits the mask); bad: exit 2."""
+    if cpu is None:
+        return
+    from longline.base.priority import pin_this_process
+
+    try:
+        pin_this_process(cpu)
+    except ValueError as e:
+        err.print(f"[red]error:[/red] {escape(str(e))}")
+        raise typer.Exit(EXIT_BAD_INPUT) from None
+
+
 RtPriority = Annotated[int, typer.Option(
     "--rt-priority", min=0, max=99, help="run the control loop under SCHED_FIFO at this priority (1-99; 0: off), "
     "as autopilots run theirs: nothing else on the cores can delay it. Needs root or CAP_SYS_NICE; refused, "

@@ -13,7 +13,7 @@ from rich.markup import escape
 
 from longline.base.spin import LOCKSTEP_SPIN_US, MAX_SPIN_US
 from longline.cli.common import (EXIT_BAD_INPUT, EXIT_FLIGHT_FAILED, EXIT_OK, RtPriority,
-                                 SigningKeyFile, SpinUs, ZenohConfig, ZenohCredentials, ZenohEndpoint, _load,
+                                 PinCpu, SigningKeyFile, SpinUs, _pin_cpu, ZenohConfig, ZenohCredentials, ZenohEndpoint, _load,
                                  _load_for_mavlink, _out_dir, _signing_key, _zenoh_args, err, out)
 
 
@@ -55,8 +55,10 @@ def companion(
     rt_priority: RtPriority = 0,
     cable_estimator: Annotated[CableEstimator, typer.Option(help="between low-rate load reports: bridge — eq (12) forward from the last report; ekf — the cable-state EKF, each report fused at its stamp (docs/estimator.md)")] = CableEstimator.bridge,
     spin_us: SpinUs = 0,
+    cpu: PinCpu = None,
 ) -> None:
     """Run the companion: fly missions against a MAVLink autopilot; Zenoh for telemetry and commands."""
+    _pin_cpu(cpu)
     from companion.node.flight import RequestError
     from companion.node.main import run_companion
     from companion.node.mavlink_link import LinkUrlError, pymavlink_device
@@ -101,7 +103,7 @@ def fly(
     rt_priority: RtPriority = 0,
     spin_us: Annotated[Optional[int], typer.Option(
         "--spin-us", min=0, max=MAX_SPIN_US, help="lockstep: both processes poll for each other's datagrams this "
-        f"long before sleeping (µs; default {LOCKSTEP_SPIN_US} in lockstep, 0 with --rt-priority: a real-time loop "
+        f"long before sleeping, each on a CPU of its own where there are two (µs; default {LOCKSTEP_SPIN_US} in lockstep, 0 with --rt-priority: a real-time loop "
         "that spins keeps the cores from every other thread; 0: off; real time: 0 only). "
         "docs/performance.md \"Spinning\"")] = None,
 ) -> None:

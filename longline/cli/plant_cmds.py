@@ -9,7 +9,8 @@ from typing import Annotated, Optional
 import typer
 from rich.markup import escape
 
-from longline.cli.common import (EXIT_BAD_INPUT, RtPriority, SigningKeyFile, SpinUs, _signing_key, err)
+from longline.cli.common import (EXIT_BAD_INPUT, PinCpu, RtPriority, SigningKeyFile, SpinUs, _pin_cpu,
+                                 _signing_key, err)
 
 
 def plant(
@@ -25,8 +26,10 @@ def plant(
     model: Annotated[Optional[str], typer.Option(help="plant model: paper | realistic (overrides the config's realism.model; docs/plant-realistic.md)")] = None,
     rt_priority: RtPriority = 0,
     spin_us: SpinUs = 0,
+    cpu: PinCpu = None,
 ) -> None:
     """Run the SITL plant: a MAVLink 2 vehicle (PX4-like) flying the paper's physics (or the realistic model)."""
+    _pin_cpu(cpu)
     from sitl_plant.server.config import load_plant_config
     from sitl_plant.server.plant_server import Clock, PlantServer, UrlError
 

@@ -363,6 +363,7 @@ BAD_FLAGS = {
                           "--spin-us 500: only in lockstep"),
     "plant-realtime-spin": (["plant", "--clock", "realtime", "--spin-us", "500"], "--spin-us 500: only with --clock lockstep"),
     "companion-spin-negative": (["companion", "--spin-us", "-5"], "--spin-us"),
+    "plant-cpu-not-allowed": (["plant", "--cpu", "4096"], "--cpu 4096: this process may run on CPU"),
 }
 
 

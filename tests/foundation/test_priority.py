@@ -139,3 +139,23 @@ def test_at_normal_priority_leaves_fifo_for_the_block_only():
         assert seen[0].startswith("other") and seen[1] == "fifo 15", seen
     with at_normal_priority():  # not real-time: nothing changes
         assert this_thread_policy().startswith("other")
+
+
+def test_pin_this_process_to_an_allowed_cpu_and_refuse_another():
+    import subprocess
+    import sys
+
+    from longline.base.priority import allowed_cpus, pin_this_process
+
+    cpus = allowed_cpus()
+    assert cpus and all(c >= 0 for c in cpus)
+    with pytest.raises(ValueError, match=r"--cpu 4096: this process may run on CPU"):
+        pin_this_process(4096)
+    # in a child (this process keeps its mask): pinned, it and a thread it starts run on that CPU only
+    code = ("import os, threading; from longline.base.priority import pin_this_process; "
+            f"pin_this_process({cpus[-1]}); out = []; "
+            "t = threading.Thread(target=lambda: out.append(sorted(os.sched_getaffinity(0)))); t.start(); t.join(); "
+            "print(sorted(os.sched_getaffinity(0)), out[0])")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, env=dict(os.environ))
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == [f"[{cpus[-1]}]", f"[{cpus[-1]}]"], r.stdout
