@@ -256,7 +256,7 @@ class MavlinkLink:
         if timeout > 0 and spin_s > 0:
             try:
                 first = spin_recvfrom(conn.port, spin_s)
-            except OSError:  # (what mavudp.recv raises too: the caller's error)
+            except OSError:  # (ECONNREFUSED while the peer is away: select and mavudp.recv take it as before)
                 first = None
         if timeout > 0 and first is None:
             try:
