@@ -224,11 +224,12 @@ def run(quick: bool = False) -> dict[str, Any]:
     res.update(mission_rtf(1 if quick else 3))
     res.update(sweep_wall())
     res.update(stack(realtime=False))
-    if not quick:  # the same flight, each process sleeping in select for the other (side by side)
+    if not quick:
+        # the same flight, each process sleeping in select for the other (side by side)
         res.update(stack(realtime=False, spin_us=0))
         a, b = res.get("lockstep_realtime_factor"), res.get("lockstep_nospin_realtime_factor")
         res["lockstep_spin_speedup"] = a / b if a and b else None
-    if not quick:  # the real-time flight at normal priority, then with both loops under SCHED_FIFO
+        # the real-time flight at normal priority, then with both loops under SCHED_FIFO
         res.update(stack(realtime=True))
         res.update(stack(realtime=True, rt_priority=BENCH_RT_PRIORITY))
     return res
