@@ -164,8 +164,7 @@ def fly(mission_path: Path, m: Mission, out: Path, realtime: bool, port: int, ve
         env.pop(ENV_KEY, None)
         env[ENV_KEY_FILE] = str(Path(signing_key_file).resolve())
     clock = "realtime" if realtime else "lockstep"
-    rt = ["--rt-priority", str(rt_priority)] if rt_priority else []
-    rt += ["--spin-us", str(spin_us)] if spin_us else []
+    both = (["--rt-priority", str(rt_priority)] if rt_priority else []) + (["--spin-us", str(spin_us)] if spin_us else [])
     # spinning: the two processes each on a core of its own, where there are two (docs/performance.md)
     from longline.base.priority import allowed_cpus
 
@@ -173,12 +172,12 @@ def fly(mission_path: Path, m: Mission, out: Path, realtime: bool, port: int, ve
     pin = (["--cpu", str(cpus[0])], ["--cpu", str(cpus[1])]) if spin_us and len(cpus) >= 2 else ([], [])
     plant = subprocess.Popen([sys.executable, "-P", "-m", "longline", "plant", "--mavlink", f"udpin://127.0.0.1:{port}",
                               "--clock", clock, "--config", str(out / "plant-config.json"),
-                              "--tlog", str(out / "plant.tlog"), "--stats", str(out / "plant-stats.json"), *rt, *pin[0]],
+                              "--tlog", str(out / "plant.tlog"), "--stats", str(out / "plant-stats.json"), *both, *pin[0]],
                              env=env, stdout=open(out / "plant.log", "w"), stderr=subprocess.STDOUT)
     try:
         comp = subprocess.run([sys.executable, "-P", "-m", "longline", "companion", "--mavlink",
                                f"udpout://127.0.0.1:{port}", "--vehicle", vehicle, "--autopilot", "longline",
-                               "--mission", str(mission_path), "--start", "--exit-when-done", "--out", str(out), *rt,
+                               "--mission", str(mission_path), "--start", "--exit-when-done", "--out", str(out), *both,
                                *pin[1]],
                               env=env)
         if comp.returncode not in (0, 1):

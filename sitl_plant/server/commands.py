@@ -52,7 +52,7 @@ class Commands:
                  0.0 if mask & mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE else wy)
         quat = None if att_ignored else frames.quat_world_flu_from_ned_frd((q0 / nq, q1 / nq, q2 / nq, q3 / nq))
         prev = self.st.sp
-        thrust_n = (prev.thrust_n if prev else 0.0) if thr_ignored else msg.thrust * self.c.mp.max_thrust_n
+        thrust_n = (prev.thrust_n if prev else 0.0) if thr_ignored else thr * self.c.mp.max_thrust_n
         sp = ap.Setpoint(quat, frames.flu_from_frd(w_frd), thrust_n, self.st.t_us)
         self.st = ap.set_setpoint(self.st, sp)
         self.stats.rx_setpoints += 1
