@@ -173,7 +173,9 @@ class PlantServer(Receive, Sensing, Commands, Parameters):
         enc = self.enc[comp]
         if self.verifier is not None:  # signing timestamps follow the wall clock, never simulated time
             enc.signing.timestamp = sg.outgoing_timestamp(enc.signing.timestamp, sg.timestamp_from_unix(time.time()))
-        self._send_buf(msg.pack(enc), dest)
+        buf = msg.pack(enc)
+        enc.seq = (enc.seq + 1) % 256  # (msg.pack reads the sequence number; MAVLink.send would step it)
+        self._send_buf(buf, dest)
 
     def _send_buf(self, buf: bytes, dest: tuple[Link, tuple[str, int]] | None = None) -> None:
         """One frame to ``dest`` or to every peer; inside :meth:`_batched` the frames for every peer
@@ -272,7 +274,10 @@ class PlantServer(Receive, Sensing, Commands, Parameters):
             self.send(LOAD_COMP, hb_load, dest)
         if self.verifier is None and mid in CODECS:  # packed by struct directly (longline.base.mavwire)
             comp, values = wire_values(mid, self.st, self.reading())
-            self._send_buf(CODECS[mid].frame(SYSID, comp, self.enc[comp].seq, *values), dest)
+            enc = self.enc[comp]
+            buf = CODECS[mid].frame(SYSID, comp, enc.seq, *values)
+            enc.seq = (enc.seq + 1) % 256
+            self._send_buf(buf, dest)
             return
         made = self.make(mid)
         if made is not None:

@@ -636,6 +636,25 @@ def state_sequence(tlog: Path, t_end_us: int) -> list[tuple[tuple, bytes, tuple]
     return seq
 
 
+def sequence_gaps(tlog: Path) -> dict[int, tuple[int, int]]:
+    """Per component of the plant: (frames, frames whose sequence number is not the one after
+    the previous frame's) in tlog order."""
+    log = mavutil.mavlink_connection(str(tlog))
+    last: dict[int, int] = {}
+    out: dict[int, list[int]] = {}
+    while (msg := log.recv_match()) is not None:
+        if msg.get_srcSystem() != 1:
+            continue
+        comp, seq = msg.get_srcComponent(), msg.get_seq()
+        n = out.setdefault(comp, [0, 0])
+        n[0] += 1
+        if comp in last and seq != (last[comp] + 1) % 256:
+            n[1] += 1
+        last[comp] = seq
+    log.close()
+    return {k: (a, b) for k, (a, b) in out.items()}
+
+
 def test_lockstep_runs_are_identical(plants):
     # start both at once: their start-ups overlap; the second polls for each setpoint before it
     # sleeps (--spin-us, docs/performance.md "Spinning"): the same states, only sooner
@@ -656,6 +675,11 @@ def test_lockstep_runs_are_identical(plants):
         stamps = [k[2] for k, _, _ in seq if k[0] == "ODOMETRY"]
         assert stamps == sorted(stamps) and set(every_step) <= set(stamps)  # a state per step, in order
     report("lockstep.state_messages_compared", len(a))
+    # each component numbers its frames (MAVLink's loss detection: a GCS counts the gaps); a
+    # frame unicast to a new peer inside a batch enters the tlog ahead of the batch
+    for p in runs:
+        for comp, (n, gaps) in sequence_gaps(p.tlog).items():
+            assert n > 256 and gaps <= 0.01 * n, f"component {comp}: {gaps} of {n} frames out of sequence"
     for i, (x, y) in enumerate(zip(a, b)):
         assert x == y, f"state message {i} differs:\n{x[0]} {x[2]}\n{y[0]} {y[2]}"
     assert len(a) == len(b)
