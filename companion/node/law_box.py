@@ -8,6 +8,10 @@ cache (docs/performance.md). ``LawBox`` keeps both in a one-element typed list, 
 into compiled code as a pointer: the same law, the same states, ~5 µs a call. Only the
 setpoint, the diagnostics and the two figures the node reads every period (the mass estimate
 and the route leg) come back; ``state`` converts the whole state when something needs it.
+The boxes are made, and the state read back, by compiled functions of this file: those are
+cached on disk with the rest of the core, where the same list built or indexed from the
+interpreter (``List([st])``, ``box[0]``) compiles numba's typed-list code in every new process
+(~2 s of each companion's start-up, docs/performance.md "Session 11").
 With ``NUMBA_DISABLE_JIT=1`` the box is a Python list and the same source runs interpreted.
 """
 
@@ -25,6 +29,19 @@ else:  # the interpreter: a plain list holds the state
 
 
 @njit
+def _box(x):
+    """A one-element list holding ``x`` (compiled: cached, unlike the interpreter's ``List``)."""
+    lst = _List()
+    lst.append(x)
+    return lst
+
+
+@njit
+def _unbox(box):
+    return box[0]
+
+
+@njit
 def _step_boxed(box, ccb, meas, dt):
     st, sp, dg = companion_step(box[0], meas, dt, ccb[0])
     box[0] = st
@@ -36,8 +53,8 @@ class LawBox:
 
     def __init__(self, meas: Any, m_hat0: float, cc: Any):
         st = companion_init(meas, m_hat0, cc)
-        self._box = _List([st])
-        self._cc = _List([cc])
+        self._box = _box(st)
+        self._cc = _box(cc)
         self.m_hat: float = st.m_hat  # the estimate after the latest step
         self.leg: int = st.auto.leg  # the route leg after the latest step
 
@@ -49,4 +66,4 @@ class LawBox:
     @property
     def state(self) -> Any:
         """The whole controller state (converted: not for every period)."""
-        return self._box[0]
+        return _unbox(self._box)

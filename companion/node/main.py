@@ -113,8 +113,8 @@ def warm_up(mission: Mission | None = None, ekf: bool = False) -> None:
         st = ce.est_predict(ce.est_init(c, 0.0, inp, meas.q, meas.w_c), 0.004, inp, c)
         st = ce.est_update_load_fix(st, 0.002, ce.LoadFix(meas.p_l, meas.v_l, True), c)
         ce.est_output(st, 0.004, c)
-    # the flight's own call of the law (companion.node.law_box): its typed list's first use compiles
-    # numba's list code for ~1 s, which must not be the first flying step
+    # the flight's own call of the law (companion.node.law_box): its boxes' compiled code, loaded
+    # here, not on the first flying step
     from companion.node.law_box import LawBox
 
     LawBox(meas, 0.0, cc).step(meas, 0.004)
