@@ -12,7 +12,10 @@ edit of ``vec.py``. The cache therefore lives in a directory named after a hash 
 sources: every file that uses ``njit`` and every project module those files import (the
 constants and parameter tables compiled code freezes in). A compiled function can only call
 compiled functions, so an edit anywhere in that set selects a fresh cache, and an edit elsewhere
-(a CLI, a tool, a test) keeps the compiled code.
+(a CLI, a tool, a test) keeps the compiled code. Finding that set parses every file that uses
+``njit`` (~0.2 s, in every process that imports the core); the set is remembered beside the caches
+(``compiled-sources.txt``) under a digest of every file of the packages, so it is parsed again
+only after an edit.
 """
 
 from __future__ import annotations
@@ -42,24 +45,60 @@ def _module_file(name: str) -> Path | None:
     return None
 
 
-def _compiled_sources() -> list[Path]:
+def _package_files() -> dict[Path, bytes]:
+    """Every ``.py`` file of the packages, with its bytes."""
+    return {f: f.read_bytes() for pkg in _PACKAGES for f in sorted((_ROOT / pkg).rglob("*.py"))}
+
+
+def _compiled_sources(files: dict[Path, bytes] | None = None) -> list[Path]:
     """The files that use ``njit`` and the project modules they import (sorted, unique)."""
-    users = [f for pkg in _PACKAGES for f in (_ROOT / pkg).rglob("*.py") if b"njit" in f.read_bytes()]
-    files = set(users)
+    files = _package_files() if files is None else files
+    users = [f for f, b in files.items() if b"njit" in b]
+    out = set(users)
     for f in users:
-        for node in ast.walk(ast.parse(f.read_bytes())):
+        for node in ast.walk(ast.parse(files[f])):
             names = ([a.name for a in node.names] if isinstance(node, ast.Import)
                      else [node.module] + [f"{node.module}.{a.name}" for a in node.names]
                      if isinstance(node, ast.ImportFrom) and node.module and not node.level else [])
-            files.update(m for m in map(_module_file, names) if m is not None)
-    return sorted(files)
+            out.update(m for m in map(_module_file, names) if m is not None)
+    return sorted(out)
 
 
-def _source_hash() -> str:
+def _remembered_sources(base: str, files: dict[Path, bytes]) -> list[Path]:
+    """``_compiled_sources(files)``, read from ``base/compiled-sources.txt`` when that was written
+    for these very files (first line: their digest), else found and written there (best effort:
+    a read-only cache directory only costs the parse)."""
     h = hashlib.sha1(numba.__version__.encode())
-    for f in _compiled_sources():
+    for f, b in files.items():
+        h.update(f.relative_to(_ROOT).as_posix().encode() + b"\0" + hashlib.sha1(b).digest())
+    key, path = h.hexdigest(), os.path.join(base, "compiled-sources.txt")
+    try:
+        with open(path, encoding="utf-8") as fh:
+            lines = fh.read().splitlines()
+        if lines and lines[0] == key and all((_ROOT / r) in files for r in lines[1:]):
+            return [_ROOT / r for r in lines[1:]]
+    except OSError:
+        pass
+    found = _compiled_sources(files)
+    try:
+        os.makedirs(base, exist_ok=True)
+        tmp = f"{path}.{os.getpid()}.tmp"
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write("\n".join([key] + [f.relative_to(_ROOT).as_posix() for f in found]) + "\n")
+        os.replace(tmp, path)
+    except OSError:
+        pass
+    return found
+
+
+def _source_hash(base: str | None = None) -> str:
+    """A digest of the compiled sources (``base``: where their list is remembered; None: found
+    afresh)."""
+    files = _package_files()
+    h = hashlib.sha1(numba.__version__.encode())
+    for f in (_compiled_sources(files) if base is None else _remembered_sources(base, files)):
         h.update(f.relative_to(_ROOT).as_posix().encode())
-        h.update(f.read_bytes())
+        h.update(files[f])
     return h.hexdigest()[:16]
 
 
@@ -67,7 +106,7 @@ def _cache_dir() -> str:
     base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
         os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
         "longline", "numba")
-    return os.path.join(base, _source_hash())
+    return os.path.join(base, _source_hash(base))
 
 
 CACHE_DIR: str = _cache_dir()
