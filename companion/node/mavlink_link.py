@@ -43,7 +43,7 @@ from longline.base.geodetic import GeoOrigin, geodetic_to_ned_m  # noqa: E402
 M = mavutil.mavlink
 #: state messages unpacked by struct directly on the fast path (longline.base.mavwire)
 _FAST_RX = {c.id: mw.WireCodec(c) for c in (M.MAVLink_attitude_quaternion_message, M.MAVLink_local_position_ned_message,
-                                            M.MAVLink_odometry_message)}
+                                            M.MAVLink_odometry_message, M.MAVLink_named_value_float_message)}
 _FAST_EXTRA = {i: c.crc_extra for i, c in _FAST_RX.items()}
 _FAST_SIZE = {i: c.size for i, c in _FAST_RX.items()}
 #: frames of the autopilot the companion does not read (ATTITUDE once ATTITUDE_QUATERNION comes)

@@ -8,13 +8,15 @@ messages and a setpoint every 4 ms of simulated time. :class:`WireCodec` takes t
 the bytes are those pymavlink writes (``tests/foundation/test_mavwire.py``), and does only the packing:
 
 - :meth:`WireCodec.frame`: an unsigned MAVLink 2 frame from the values in wire order (arrays
-  flattened): the payload's trailing zeros trimmed, X.25 CRC with the message's extra byte;
+  flattened, a char[] as one ``bytes``): the payload's trailing zeros trimmed, X.25 CRC with the
+  message's extra byte;
 - :func:`split`: the frames of a datagram, each ``(msgid, sysid, compid, payload, frame)``, the
   payload zero-extended to the message's full length; a frame that does not check out (bad
   CRC, truncated, MAVLink 1, signed) or bytes between frames come back as ``msgid = -1`` with
   the raw bytes, for pymavlink's parser to judge;
 - :meth:`WireCodec.decode`: a light message (a named tuple with pymavlink's ``get_type``,
-  ``get_srcSystem``, ``get_srcComponent``) from a payload.
+  ``get_srcSystem``, ``get_srcComponent``) from a payload; a char[] field a ``str``, as pymavlink
+  gives it.
 
 Signed frames are never made or taken here: signing stays with pymavlink and
 ``longline.base.signing``.
@@ -74,10 +76,11 @@ class WireCodec:
         self.struct = cls.unpacker
         self.size = cls.unpacker.size
         self.names = tuple(cls.ordered_fieldnames)
-        layout, i = [], 0
-        for n in cls.array_lengths:
-            layout.append((i, n))
-            i += n or 1
+        types = dict(zip(cls.fieldnames, cls.fieldtypes))
+        layout, i = [], 0  # per field in wire order: (first struct item, 0 scalar / n array / -1 text)
+        for name, n, items in zip(self.names, cls.array_lengths, cls.lengths):
+            layout.append((i, -1 if types[name] == "char" and n else n))
+            i += items  # a char[] is one struct item ("10s"), an array n of them
         self.layout = tuple(layout)
         self.plain = all(n == 0 for _, n in layout)
         base = namedtuple(f"{self.name}_light", self.names + ("mw_src",))
@@ -96,8 +99,13 @@ class WireCodec:
         flat = self.struct.unpack(payload)
         if self.plain:
             return self.msg_cls(*flat, (sysid, compid))
-        vals = [flat[i] if n == 0 else list(flat[i:i + n]) for i, n in self.layout]
+        vals = [flat[i] if n == 0 else _text(flat[i]) if n < 0 else list(flat[i:i + n]) for i, n in self.layout]
         return self.msg_cls(*vals, (sysid, compid))
+
+
+def _text(raw: bytes) -> str:
+    """A char[] field as pymavlink gives it: up to the first NUL, ASCII, bad bytes replaced."""
+    return raw.split(b"\x00", 1)[0].decode("ascii", errors="replace")
 
 
 def split(data: bytes, crc_extra: dict[int, bytes], sizes: dict[int, int]) -> list[tuple]:

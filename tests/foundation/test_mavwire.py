@@ -25,6 +25,13 @@ def _samples():
         (mav.MAVLink_odometry_message, (1234000, 1, 1, 1.0, 2.0, -2.0, [NAN] * 4, 0.1, 0.2, 0.3, NAN, NAN, NAN,
                                         COV, COV, 0, 0, 100)),
         (mav.MAVLink_set_attitude_target_message, (4, 1, 1, 0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0.0)),
+        (mav.MAVLink_attitude_message, (1234, 0.1, -0.2, 3.0, 0.01, 0.0, 0.0)),
+        (mav.MAVLink_highres_imu_message, (1234000, 0.1, 0.2, -9.8, 0.01, 0.02, 0.03, 0.2, 0.0, 0.4, 1013.0, 0.0,
+                                           1.5, 25.0, 6719, 0)),
+        (mav.MAVLink_named_value_float_message, (1234, b"TENSION_N", 2.5)),
+        (mav.MAVLink_named_value_float_message, (1234, b"A", 0.0)),  # a short name, the value's zeros trimmed
+        (mav.MAVLink_named_value_float_message, (1234, b"\xffBAD\x00X", -1.0)),  # as pymavlink: "\ufffdBAD"
+        (mav.MAVLink_statustext_message, (4, b"text before a number", 7, 1)),  # char[] between numbers
     ]
 
 
@@ -41,6 +48,8 @@ def _wire(cls, args):
 def _same(a, b) -> bool:
     if isinstance(a, list):
         return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, str):
+        return a == b
     return (math.isnan(a) and math.isnan(b)) or a == b
 
 
@@ -93,13 +102,15 @@ def test_companion_fast_receive_over_udp():
                 mav.MAVLink_local_position_ned_message(8, 1.0, 2.0, -3.0, 0.5, 0.0, 0.0).pack(ap),
                 mav.MAVLink_odometry_message(8000, 1, 1, 1.0, 2.0, -2.0, [NAN] * 4, 0.1, 0.2, 0.3, NAN, NAN, NAN,
                                              COV, COV, 0, 0, 100).pack(tracker),
+                mav.MAVLink_named_value_float_message(8, b"TENSION_N", 2.5).pack(tracker),
             ])
             plant.sendto(bundle, addr)
             got, t_end = [], time.monotonic() + 5.0
-            while len(got) < 4 and time.monotonic() < t_end:
+            while len(got) < 5 and time.monotonic() < t_end:
                 got += link.poll(0.1)
             assert [m.get_type() for m in got] == ["HEARTBEAT", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED",
-                                                   "ODOMETRY"]
+                                                   "ODOMETRY", "NAMED_VALUE_FLOAT"]
+            assert link.view.tension_n == 2.5
             v = link.view
             assert v.armed and v.att_t_us == 8000 and v.pos_t_us == 8000 and v.load_t_us == 8000
             assert v.p_q == (1.0, -2.0, 3.0) and v.p_l == (1.0, -2.0, 2.0)  # NED -> z up
