@@ -42,6 +42,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 from longline.base import signing as sg  # noqa: E402
+from longline.base.mavwire import WireCodec  # noqa: E402
 from longline.base.spin import spin_recvfrom, spin_us_error  # noqa: E402
 from sitl_plant import autopilot as ap  # noqa: E402
 from sitl_plant.params import PlantConfig, attitude_const, plant_const, realism_const  # noqa: E402
@@ -56,7 +57,7 @@ from sitl_plant.server.stats import Stats, write_stats  # noqa: E402
 from sitl_plant.server.telemetry import (AUTOPILOT_COMP, DEFAULT_RATES_HZ, IDLE_STREAMS,  # noqa: E402,F401
                                          LOAD_COMP, LOCKSTEP_BUNDLE, REQUESTABLE, SENSORS,  # noqa: F401
                                          SYSID, make, named_values)
-from sitl_plant.server.telemetry import CODECS, wire_values  # noqa: E402
+from sitl_plant.server.telemetry import CODECS, NAMED_VALUE, wire_values  # noqa: E402
 
 PLANT_LINK_ID = 1  # MAVLink signing link id of everything the plant sends (one frame goes to every link)
 TLOG_FLUSH_S = 0.5
@@ -256,7 +257,17 @@ class PlantServer(Receive, Sensing, Commands, Parameters):
     def _send_named_values(self) -> None:
         t_ms = self._boot_ms()
         for name, val in named_values(self.st, self.reading()):
-            self.send(LOAD_COMP, mavlink.MAVLink_named_value_float_message(t_ms, name, val))
+            if self.verifier is None:  # packed by struct directly, as the bundle
+                self._send_frame(NAMED_VALUE, LOAD_COMP, (t_ms, val, name))
+            else:
+                self.send(LOAD_COMP, mavlink.MAVLink_named_value_float_message(t_ms, name, val))
+
+    def _send_frame(self, codec: WireCodec, comp: int, values: tuple, dest=None) -> None:
+        """An unsigned frame of ``values`` (wire order) packed by ``codec``, numbered as ``send``."""
+        enc = self.enc[comp]
+        buf = codec.frame(SYSID, comp, enc.seq, *values)
+        enc.seq = (enc.seq + 1) % 256
+        self._send_buf(buf, dest)
 
     def send_stream(self, mid: int, dest=None) -> None:
         if dest is None:
@@ -274,10 +285,7 @@ class PlantServer(Receive, Sensing, Commands, Parameters):
             self.send(LOAD_COMP, hb_load, dest)
         if self.verifier is None and mid in CODECS:  # packed by struct directly (longline.base.mavwire)
             comp, values = wire_values(mid, self.st, self.reading())
-            enc = self.enc[comp]
-            buf = CODECS[mid].frame(SYSID, comp, enc.seq, *values)
-            enc.seq = (enc.seq + 1) % 256
-            self._send_buf(buf, dest)
+            self._send_frame(CODECS[mid], comp, values, dest)
             return
         made = self.make(mid)
         if made is not None:

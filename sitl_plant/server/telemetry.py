@@ -58,6 +58,7 @@ SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR
            | mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
            | mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
            | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | mavlink.MAV_SYS_STATUS_PREARM_CHECK)
+_IMU_FIELDS = 0b111111 | (1 << 9) | (1 << 11) | (1 << 12)  # HIGHRES_IMU fields_updated: acc, gyro, pressures, alt
 
 
 
@@ -118,7 +119,7 @@ def make(mid: int, st: ap.VehicleState, rd: SensorReading, cfg: PlantConfig,
         acc_frd = frames.frd_from_flu(rd.acc_b)  # specific force, body (see _exact_reading)
         return AUTOPILOT_COMP, M.MAVLink_highres_imu_message(
             st.t_us, *acc_frd, *w_frd, 0.2, 0.0, 0.4, 1013.25 - 0.12 * (-pq[2]), 0.0, -pq[2], 25.0,
-            0b111111 | (1 << 9) | (1 << 11) | (1 << 12))
+            _IMU_FIELDS)
     if mid == M.MAVLINK_MSG_ID_ODOMETRY:
         p = frames.ned_from_world(rd.p_l)
         vl = frames.ned_from_world(rd.v_l)
@@ -146,11 +147,16 @@ def named_values(st: ap.VehicleState, rd: SensorReading) -> list[tuple[bytes, fl
     return out
 
 
-#: the lockstep bundle's messages packed by ``struct`` directly (``longline.base.mavwire``): the
-#: same bytes as ``make`` + pymavlink's pack, a fraction of the time (docs/performance.md)
+#: the messages of every period or most (the lockstep bundle, ATTITUDE, HIGHRES_IMU, the load
+#: tracker's NAMED_VALUE_FLOATs) packed by ``struct`` directly (``longline.base.mavwire``): the
+#: same bytes as ``make`` / ``named_values`` + pymavlink's pack, a fraction of the time
+#: (docs/performance.md; ``tests/processes/test_telemetry_wire.py``)
 CODECS = {cls.id: WireCodec(cls) for cls in (mavlink.MAVLink_attitude_quaternion_message,
                                              mavlink.MAVLink_local_position_ned_message,
-                                             mavlink.MAVLink_odometry_message)}
+                                             mavlink.MAVLink_odometry_message,
+                                             mavlink.MAVLink_attitude_message,
+                                             mavlink.MAVLink_highres_imu_message)}
+NAMED_VALUE = WireCodec(mavlink.MAVLink_named_value_float_message)  # wire order: time_boot_ms, value, name
 _NAN = float("nan")
 _ODOM_TAIL = (_NAN,) * 4  # q: a point mass has no attitude
 _ODOM_COV = (_NAN,) + (0.0,) * 20  # NaN first element: covariance unknown
@@ -168,4 +174,11 @@ def wire_values(mid: int, st: ap.VehicleState, rd: SensorReading) -> tuple[int, 
         return LOAD_COMP, (st.t_us, *frames.ned_from_world(rd.p_l), *_ODOM_TAIL, *frames.ned_from_world(rd.v_l),
                            _NAN, _NAN, _NAN, *_ODOM_COV, *_ODOM_COV, M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_NED,
                            0, M.MAV_ESTIMATOR_TYPE_UNKNOWN, 100)
+    if mid == M.MAVLINK_MSG_ID_ATTITUDE:
+        return AUTOPILOT_COMP, (st.t_us // 1000, *frames.euler_from_quat(frames.quat_ned_frd_from_world_flu(rd.quat)),
+                                *frames.frd_from_flu(rd.w_q))
+    if mid == M.MAVLINK_MSG_ID_HIGHRES_IMU:
+        alt = -frames.ned_from_world(rd.p_q)[2]
+        return AUTOPILOT_COMP, (st.t_us, *frames.frd_from_flu(rd.acc_b), *frames.frd_from_flu(rd.w_q), 0.2, 0.0, 0.4,
+                                1013.25 - 0.12 * alt, 0.0, alt, 25.0, _IMU_FIELDS, 0)
     raise KeyError(mid)
