@@ -41,9 +41,12 @@ from longline.base.spin import spin_recvfrom  # noqa: E402
 from longline.base.geodetic import GeoOrigin, geodetic_to_ned_m  # noqa: E402
 
 M = mavutil.mavlink
-#: state messages unpacked by struct directly on the fast path (longline.base.mavwire)
+#: state messages unpacked by struct directly on the fast path (longline.base.mavwire). They
+#: bypass pymavlink's ``post_message``: no ``message_hooks``, no ``conn.messages`` entry. The load
+#: tracker's NAMED_VALUE_FLOATs (30 frames/s) stay on pymavlink's parser, which keeps both for
+#: them (a hook sees every one; the fuzz rig's barrier is one)
 _FAST_RX = {c.id: mw.WireCodec(c) for c in (M.MAVLink_attitude_quaternion_message, M.MAVLink_local_position_ned_message,
-                                            M.MAVLink_odometry_message, M.MAVLink_named_value_float_message)}
+                                            M.MAVLink_odometry_message)}
 _FAST_EXTRA = {i: c.crc_extra for i, c in _FAST_RX.items()}
 _FAST_SIZE = {i: c.size for i, c in _FAST_RX.items()}
 #: frames of the autopilot the companion does not read (ATTITUDE once ATTITUDE_QUATERNION comes)
