@@ -70,6 +70,7 @@ class WireCodec:
     """Pack / unpack one message type; the layout from the pymavlink dialect class ``cls``."""
 
     def __init__(self, cls: Any):
+        self.cls = cls
         self.id = cls.id
         self.name = cls.msgname
         self.crc_extra = bytes((cls.crc_extra,))
@@ -99,8 +100,17 @@ class WireCodec:
         flat = self.struct.unpack(payload)
         if self.plain:
             return self.msg_cls(*flat, (sysid, compid))
-        vals = [flat[i] if n == 0 else _text(flat[i]) if n < 0 else list(flat[i:i + n]) for i, n in self.layout]
-        return self.msg_cls(*vals, (sysid, compid))
+        return self.msg_cls(*self._fields(flat, _text), (sysid, compid))
+
+    def message(self, *values: Any) -> Any:
+        """pymavlink's message of ``values`` (wire order, arrays flattened, as ``frame`` takes
+        them): for a caller that needs pymavlink's object (a signed link) from the same values."""
+        fields = list(values) if self.plain else self._fields(values, bytes)
+        return self.cls(**dict(zip(self.names, fields)))
+
+    def _fields(self, flat: Any, text: Any) -> list:
+        """The flat struct items grouped into fields (``text`` applied to a char[])."""
+        return [flat[i] if n == 0 else text(flat[i]) if n < 0 else list(flat[i:i + n]) for i, n in self.layout]
 
 
 def _text(raw: bytes) -> str:

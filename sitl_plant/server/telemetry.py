@@ -69,7 +69,11 @@ def _origin(lat_deg: float, lon_deg: float, alt_m: float) -> GeoOrigin:
 def make(mid: int, st: ap.VehicleState, rd: SensorReading, cfg: PlantConfig,
          start_unix_us: int) -> tuple[int, Any] | None:
     """``(component, message)`` of stream ``mid`` for vehicle state ``st`` reported as ``rd``;
-    ``None`` for a message the plant does not send."""
+    ``None`` for a message the plant does not send. A message of ``CODECS`` is built from
+    ``wire_values``, the one statement of its content."""
+    if mid in CODECS:
+        comp, values = wire_values(mid, st, rd)
+        return comp, CODECS[mid].message(*values)
     t_ms = st.t_us // 1000
     M = mavlink
     if mid == M.MAVLINK_MSG_ID_HEARTBEAT:
@@ -84,16 +88,8 @@ def make(mid: int, st: ap.VehicleState, rd: SensorReading, cfg: PlantConfig,
     if mid == M.MAVLINK_MSG_ID_SYSTEM_TIME:
         return AUTOPILOT_COMP, M.MAVLink_system_time_message(start_unix_us + st.t_us, t_ms)
     quat_ned = frames.quat_ned_frd_from_world_flu(rd.quat)
-    w_frd = frames.frd_from_flu(rd.w_q)
-    if mid == M.MAVLINK_MSG_ID_ATTITUDE:
-        r, p, y = frames.euler_from_quat(quat_ned)
-        return AUTOPILOT_COMP, M.MAVLink_attitude_message(t_ms, r, p, y, *w_frd)
-    if mid == M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
-        return AUTOPILOT_COMP, M.MAVLink_attitude_quaternion_message(t_ms, *quat_ned, *w_frd, [0.0] * 4)
     pq = frames.ned_from_world(rd.p_q)
     vq = frames.ned_from_world(rd.v_q)
-    if mid == M.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
-        return AUTOPILOT_COMP, M.MAVLink_local_position_ned_message(t_ms, *pq, *vq)
     if mid == M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
         # the one local-plane conversion (ArduPilot's Location formulas), as the companion reads it back
         lat, lon, alt = ned_to_geodetic(_origin(cfg.origin_lat_deg, cfg.origin_lon_deg, cfg.origin_alt_m), *pq)
@@ -115,19 +111,6 @@ def make(mid: int, st: ap.VehicleState, rd: SensorReading, cfg: PlantConfig,
         cells = [4050] * 4 + [65535] * 6
         return AUTOPILOT_COMP, M.MAVLink_battery_status_message(
             0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 2500, cells, -1, -1, -1, 100)
-    if mid == M.MAVLINK_MSG_ID_HIGHRES_IMU:
-        acc_frd = frames.frd_from_flu(rd.acc_b)  # specific force, body (see _exact_reading)
-        return AUTOPILOT_COMP, M.MAVLink_highres_imu_message(
-            st.t_us, *acc_frd, *w_frd, 0.2, 0.0, 0.4, 1013.25 - 0.12 * (-pq[2]), 0.0, -pq[2], 25.0,
-            _IMU_FIELDS)
-    if mid == M.MAVLINK_MSG_ID_ODOMETRY:
-        p = frames.ned_from_world(rd.p_l)
-        vl = frames.ned_from_world(rd.v_l)
-        nan = float("nan")
-        cov = [nan] + [0.0] * 20  # NaN first element: covariance unknown
-        return LOAD_COMP, M.MAVLink_odometry_message(
-            st.t_us, M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_NED, *p, [nan, nan, nan, nan], *vl,
-            nan, nan, nan, cov, cov, 0, M.MAV_ESTIMATOR_TYPE_UNKNOWN, 100)
     if mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
         caps = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
@@ -177,7 +160,7 @@ def wire_values(mid: int, st: ap.VehicleState, rd: SensorReading) -> tuple[int, 
     if mid == M.MAVLINK_MSG_ID_ATTITUDE:
         return AUTOPILOT_COMP, (st.t_us // 1000, *frames.euler_from_quat(frames.quat_ned_frd_from_world_flu(rd.quat)),
                                 *frames.frd_from_flu(rd.w_q))
-    if mid == M.MAVLINK_MSG_ID_HIGHRES_IMU:
+    if mid == M.MAVLINK_MSG_ID_HIGHRES_IMU:  # acc: the specific force, body (see Sensing._exact_reading)
         alt = -frames.ned_from_world(rd.p_q)[2]
         return AUTOPILOT_COMP, (st.t_us, *frames.frd_from_flu(rd.acc_b), *frames.frd_from_flu(rd.w_q), 0.2, 0.0, 0.4,
                                 1013.25 - 0.12 * alt, 0.0, alt, 25.0, _IMU_FIELDS, 0)
