@@ -257,13 +257,14 @@ class PlantServer(Receive, Sensing, Commands, Parameters):
     def _send_named_values(self) -> None:
         t_ms = self._boot_ms()
         for name, val in named_values(self.st, self.reading()):
-            if self.verifier is None:  # packed by struct directly, as the bundle
-                self._send_frame(NAMED_VALUE, LOAD_COMP, (t_ms, val, name))
-            else:
-                self.send(LOAD_COMP, mavlink.MAVLink_named_value_float_message(t_ms, name, val))
+            self._send_values(NAMED_VALUE, LOAD_COMP, (t_ms, val, name))
 
-    def _send_frame(self, codec: WireCodec, comp: int, values: tuple, dest=None) -> None:
-        """An unsigned frame of ``values`` (wire order) packed by ``codec``, numbered as ``send``."""
+    def _send_values(self, codec: WireCodec, comp: int, values: tuple, dest=None) -> None:
+        """A frame of ``values`` (wire order), numbered as ``send``: packed by ``codec``
+        (``longline.base.mavwire``) on an unsigned link, by pymavlink (``send``) on a signed one."""
+        if self.verifier is not None:
+            self.send(comp, codec.message(*values), dest)
+            return
         enc = self.enc[comp]
         buf = codec.frame(SYSID, comp, enc.seq, *values)
         enc.seq = (enc.seq + 1) % 256
@@ -283,9 +284,9 @@ class PlantServer(Receive, Sensing, Commands, Parameters):
             hb_load = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GENERIC, mavlink.MAV_AUTOPILOT_INVALID,
                                                         0, 0, mavlink.MAV_STATE_ACTIVE, 3)
             self.send(LOAD_COMP, hb_load, dest)
-        if self.verifier is None and mid in CODECS:  # packed by struct directly (longline.base.mavwire)
+        if mid in CODECS:
             comp, values = wire_values(mid, self.st, self.reading())
-            self._send_frame(CODECS[mid], comp, values, dest)
+            self._send_values(CODECS[mid], comp, values, dest)
             return
         made = self.make(mid)
         if made is not None:
