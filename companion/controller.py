@@ -16,9 +16,10 @@ from companion import ground_ops as go
 from companion.automaton import AutomatonState, Reference, TrajConst
 from companion.blend import BlendState, blend_init, blend_step
 from companion.ground_ops import GroundConst, GroundState
-from companion.load_control import LoadConst, control_force, desired_cable, desired_mu, mass_rate, mass_update
+from companion.load_control import (LoadConst, control_force, desired_cable, desired_mu, mass_rate, mass_update,
+                                    with_quad_mass)
 from companion.robust_control import (RobustConst, RobustState, clamp_dt, dob_step, integral_step, limit_mu,
-                                      quad_force_ff, release_step, robust_init, scheduled_gains,
+                                      quad_force_ff, quad_mass_step, release_step, robust_init, scheduled_gains,
                                       tension_mass_rate, vertical_body_force)
 from companion.setpoint import desired_rotation, thrust
 from longline.base import vec as v
@@ -131,7 +132,7 @@ def companion_init(meas, m_hat0, cc):
         quat_d = v.mat_to_quat(desired_rotation(force.u, cc.traj.t))
     return CompanionState(auto, m_hat0, deriv3_init(meas.v_l), deriv3_init(q_d), deriv3_init(zero),
                           rotrate_init(quat_d), go.ground_init(meas.p_q, meas.p_l),
-                          blend_init(ref.p, ref.v, ref.a), 0.0, robust_init(meas.v_l, m_hat0))
+                          blend_init(ref.p, ref.v, ref.a), 0.0, robust_init(meas.v_l, meas.v_q, m_hat0, cc.load.m_q))
 
 
 @njit
@@ -163,7 +164,8 @@ def _ground_step(st, meas, dt, cc):
     if loc == am.LO:  # lift-off: the paper's LO from the load's measured state, m̂ from the lifting force
         s_m, h_m = _along_track(meas.p_l, cc.traj)
         auto = AutomatonState(am.LO, s_m, 0.0, 0.0, h_m, cc.traj.climb_rate_m_s, st.auto.leg, 0.0)
-        m_hat = min(max((f_vec[2] - lc.m_q * lc.g) / lc.g, lc.m_min), lc.m_max)
+        m_hat = min(max((f_vec[2] - st.rb.m_q_hat * lc.g) / lc.g, lc.m_min), lc.m_max)  # the quad's
+        # weight as estimated (robust §5b; the model's m_q otherwise): the rest of the lifting force is the load's
         r0 = am.reference(auto, cc.traj)
         blend = blend_init(r0.p, meas.v_l, zero)
     if v.norm(f_vec) > 0.0:
@@ -268,6 +270,12 @@ def _with_rb(st, rb):
 
 
 @njit
+def _with_quad_mass(rb, m_q_hat):
+    return RobustState(rb.i_f, rb.d_hat, rb.acc, rb.m_peak, rb.low_s, rb.released, rb.t_rel, rb.off_p, rb.off_v,
+                       rb.n_gaps, rb.n_limited, m_q_hat, rb.acc_q, rb.f_prev)
+
+
+@njit
 def robust_step(st, meas, dt_in, cc):
     """``companion_step`` of the ``robust`` controller (same inputs, same outputs).
 
@@ -283,6 +291,7 @@ def robust_step(st, meas, dt_in, cc):
     n_gaps = rb.n_gaps + (1 if gap else 0)
     if rb.released:
         meas = _virtual_load(meas, lc.l)
+    acc_q = deriv3_step(rb.acc_q if not gap else deriv3_init(meas.v_q), meas.v_q, dt, rc.quad_accel_tau_s)
     if cc.ground.enabled and _ground_loc(st.auto.loc):
         if rb.released:  # set-down with no load: the quad lands where it is (straight down), not
             # ``setdown_offset`` behind a virtual load (ground_ops' goal is behind p_l)
@@ -290,10 +299,18 @@ def robust_step(st, meas, dt_in, cc):
             h = cc.traj.t
             meas = Measurement((meas.p_q[0] + off * h[0], meas.p_q[1] + off * h[1], meas.p_l[2]), meas.v_l,
                                meas.q, meas.w_c, meas.quat, meas.p_q, meas.v_q, meas.tension_n, meas.a_l)
+        m_q_hat = rb.m_q_hat
+        if st.auto.loc == go.LT:  # hovering over the load on a taut cable: the quad's weight is seen
+            m_q_hat = quad_mass_step(m_q_hat, rb.f_prev, meas.quat, meas.tension_n, meas.q, acc_q.d, dt,
+                                     lc.m_q, lc.g, rc)
+            st = _with_rb(st, _with_quad_mass(rb, m_q_hat))
         new, sp, dg = _ground_step(st, meas, dt, cc)
         rb2 = RobustState(rb.i_f, rb.d_hat, deriv3_init(meas.v_l), rb.m_peak, 0.0, rb.released, rb.t_rel + dt,
-                          rb.off_p, rb.off_v, n_gaps, rb.n_limited)
+                          rb.off_p, rb.off_v, n_gaps, rb.n_limited, m_q_hat, acc_q, sp.thrust_n)
         return _with_rb(new, rb2), sp, dg
+    m_q_hat = quad_mass_step(rb.m_q_hat, rb.f_prev, meas.quat, meas.tension_n, meas.q, acc_q.d, dt, lc.m_q,
+                             lc.g, rc)
+    lq = with_quad_mass(lc, m_q_hat)  # the law's m_q (eqs 17, 26, 32): the estimate (§5b)
     s_m, h_m = _along_track(meas.p_l, cc.traj)
     dt_auto = min(dt_in, 1.0) if dt_in > 1e-6 else 1e-6  # the mission clock (NaN: a tick)
     auto, t_loc, gnd = _advance(st, meas, dt_auto, dt, s_m, h_m, cc)
@@ -319,7 +336,7 @@ def robust_step(st, meas, dt_in, cc):
     e_v = v.sub(meas.v_l, ref.v)
     k1, k2, ki = scheduled_gains(st.m_hat, rc)
     mu_d = v.add(v.add(v.scale(-k1, e_p), v.scale(-k2, e_v)), v.axpy(st.m_hat, a_g, v.sub(rb.i_f, rb.d_hat)))
-    mu_d, limited = limit_mu(mu_d, st.m_hat, a_g, lc.m_q, cc.thrust_max_n, lc.g, rc)
+    mu_d, limited = limit_mu(mu_d, st.m_hat, a_g, m_q_hat, cc.thrust_max_n, lc.g, rc)
     q_d = desired_cable(mu_d, meas.q)  # eq (21)
     if cc.accel_from_reference:
         a = a_g
@@ -336,13 +353,13 @@ def robust_step(st, meas, dt_in, cc):
         v_r = v.add(ref.v, v.scale(decay, v.axpy(-1.0 / rc.switch_tau_s, off_p, off_v)))
         i_acc = go._integrate(gnd.i_acc, v.sub(meas.p_q, p_r), dt, cc.ground)
         gnd = go.GroundState(gnd.p_ref, gnd.v_ref, gnd.goal, gnd.leg, gnd.f_ramp, gnd.calm_s, i_acc)
-        u = quad_force_ff(meas.p_q, meas.v_q, p_r, v_r, ref.a, i_acc, lc.m_q, lc.g, cc.ground.kp,
+        u = quad_force_ff(meas.p_q, meas.v_q, p_r, v_r, ref.a, i_acc, m_q_hat, lc.g, cc.ground.kp,
                           cc.ground.kd, cc.ground.max_tilt_rad)
         q_d = (0.0, 0.0, 1.0)
     else:
-        u = control_force(meas.q, meas.w_c, a, mu_d, q_d, w_cd, wcd.d, lc).u
+        u = control_force(meas.q, meas.w_c, a, mu_d, q_d, w_cd, wcd.d, lq).u
         if not near_ground:  # not on a load touching down (its height error would pull the cable)
-            u = (u[0], u[1], u[2] + vertical_body_force(e_p[2], e_v[2], lc.m_q, lc.g, rc))
+            u = (u[0], u[1], u[2] + vertical_body_force(e_p[2], e_v[2], m_q_hat, lc.g, rc))
     r_d = desired_rotation(u, cc.traj.t)
     quat_d = v.mat_to_quat(r_d)
     rd = rotrate_step(st.rd, quat_d, dt, cc.attitude_ff_tau_s)  # eq (29)
@@ -373,7 +390,7 @@ def robust_step(st, meas, dt_in, cc):
     m_peak = max(rb.m_peak, m_new) if airborne else rb.m_peak
     low_s = rb.low_s
     if not released:
-        tmp = RobustState(i_f, d_hat, acc_f, m_peak, low_s, False, 0.0, off_p, off_v, n_gaps, 0)
+        tmp = RobustState(i_f, d_hat, acc_f, m_peak, low_s, False, 0.0, off_p, off_v, n_gaps, 0, m_q_hat, acc_q, f)
         # not in lift-off (a slow source's tension is still the ground's) nor touching down
         flying = airborne and not _ground_loc(auto.loc) and auto.loc != am.LO and not touching
         low_s, now = release_step(tmp, m_new, meas.tension_n, flying, dt, rc)
@@ -383,10 +400,10 @@ def robust_step(st, meas, dt_in, cc):
             off_p = v.sub(meas.p_q, (ref.p[0], ref.p[1], ref.p[2] + lc.l))
             off_v = v.sub(meas.v_q, ref.v)
             gnd = go.GroundState(gnd.p_ref, gnd.v_ref, gnd.goal, gnd.leg, gnd.f_ramp, gnd.calm_s,
-                                 v.scale(1.0 / lc.m_q, i_f))
+                                 v.scale(1.0 / m_q_hat, i_f))
             m_new = 0.0
             d_hat = (0.0, 0.0, 0.0)
     rb2 = RobustState(i_f, d_hat, acc_f, m_peak, low_s, released, t_rel, off_p, off_v, n_gaps,
-                      rb.n_limited + (1 if limited else 0))
+                      rb.n_limited + (1 if limited else 0), m_q_hat, acc_q, f)
     new = CompanionState(auto, m_new, accel, qd, wcd, rd, gnd, blend, t_loc, rb2)
     return new, Setpoint(quat_d, rd.w, f), Diagnostics(ref, q_d, u, e_p, e_v, st.m_hat, frozen)

@@ -39,6 +39,12 @@ class LoadConst(NamedTuple):
     m_max: float
 
 
+@njit
+def with_quad_mass(c, m_q):
+    """``c`` with the quad mass ``m_q`` [kg] (the robust law's estimate of it)."""
+    return LoadConst(m_q, c.l, c.g, c.k1, c.k2, c.k3, c.k4, c.nu, c.c1, c.m_min, c.m_max)
+
+
 class ForceOutput(NamedTuple):
     u: Vec3  # total control force u = u∥ + u⊥ [N]
     u_par: Vec3  # eq (17)

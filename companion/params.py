@@ -178,6 +178,15 @@ class RobustParams(Params):
         doc="whole-body vertical loop: u_z -= m_q (w_z^2 e_z + 2 zeta w_z de_z) on the load's height "
             "error (eq 35's feedback moves the quad's mass too: k1 = m_s w^2 alone is a ~0.4 rad/s "
             "vertical mode for a 0.3 kg load under a 3 kg quad); None: off (the paper's eq 35 only)")
+    quad_mass_tau_s: float | None = param(
+        1.0, "s", gt=0.0, le=100.0,
+        doc="time constant of the quad-mass estimate from the vertical force balance "
+            "m_q (a_q,z + g) = f (R e3)_z - T q_z (needs the tension); the law's m_q is the estimate "
+            "(docs/robust-control.md §5b); None: the model's quad_mass_kg")
+    quad_mass_range: float = param(0.3, "-", ge=0.0, le=0.9,
+                                   doc="the quad-mass estimate stays within quad_mass_kg x (1 +/- this)")
+    quad_accel_tau_s: float = param(0.05, "s", gt=0.0, le=1.0,
+                                    doc="low-pass of the quad's acceleration d(v_q)/dt in that estimate")
 
 
 def check_robust(c: "CompanionParams") -> None:

@@ -52,6 +52,9 @@ class RobustConst(NamedTuple):
     dt_gap_s: float  # a period longer than this re-primes the derivative filters
     landing_freeze_m: float  # landing: the mass estimate stops this close to the ground
     vertical_omega_rad_s: float  # whole-body vertical loop ω_z on m_q (0: off)
+    quad_mass_tau_s: float  # time constant of the quad-mass estimate (inf: off, the model's m_q)
+    quad_mass_range: float  # the estimate stays within m_q (1 ± this)
+    quad_accel_tau_s: float  # low-pass of the quad's d(v_q)/dt in the quad-mass estimate
 
 
 class RobustState(NamedTuple):
@@ -66,16 +69,19 @@ class RobustState(NamedTuple):
     off_v: Vec3  # its velocity [m/s]
     n_gaps: int  # control periods longer than dt_gap (late or missed ones)
     n_limited: int  # steps in which a limit of μ_d acted
+    m_q_hat: float  # estimated quad mass [kg] (the model's m_q while the estimate is off)
+    acc_q: Deriv3  # filtered d(v_q)/dt for it
+    f_prev: float  # thrust sent at the previous step [N]
 
 
 ROBUST_OFF = RobustConst(False, 2.4, 1.0, math.inf, 0.02, 0.5, 1.5, 0.6, 0.3, 0.9, math.inf,
-                         0.05, math.inf, 0.005, 0.03, 0.2, 1.0, 0.05, 0.05, 0.0, 0.0)
+                         0.05, math.inf, 0.005, 0.03, 0.2, 1.0, 0.05, 0.05, 0.0, 0.0, math.inf, 0.0, 0.05)
 
 
 @njit
-def robust_init(v_l, m_hat0):
+def robust_init(v_l, v_q, m_hat0, m_q):
     z = (0.0, 0.0, 0.0)
-    return RobustState(z, z, Deriv3(v_l, z), m_hat0, 0.0, False, 0.0, z, z, 0, 0)
+    return RobustState(z, z, Deriv3(v_l, z), m_hat0, 0.0, False, 0.0, z, z, 0, 0, m_q, Deriv3(v_q, z), 0.0)
 
 
 @njit
@@ -197,6 +203,27 @@ def dob_step(d_hat, tension_n, q, a_l_g, m_hat, dt, g, rc):
 
 
 @njit
+def quad_mass_step(m_q_hat, f_n, quat, tension_n, q, acc_q, dt, m_q_model, g, rc):
+    """The quad's mass from its vertical force balance (docs/robust-control.md §5b):
+    ``m_q (a_q,z + g) = f (R e3)_z - T q_z`` (eq 6's quad, drag neglected vertically) gives
+    ``m_meas = (f (R e3)_z - T q_z) / (a_q,z + g)``, through a first-order filter ``τ_q`` and
+    bounded to ``m_q,model (1 ± range)``. ``f``: the thrust sent at the previous step; ``a_q``:
+    the filtered derivative of the measured ``v_q``. Unchanged without a tension or while the
+    quad falls or is thrown up (``a_q,z + g`` outside ``[0.5 g, 1.5 g]``)."""
+    if rc.quad_mass_tau_s == math.inf or not math.isfinite(tension_n):
+        return m_q_hat
+    den = acc_q[2] + g
+    if not (0.5 * g < den < 1.5 * g):
+        return m_q_hat
+    r = v.quat_to_mat(quat)
+    m_meas = (f_n * r[8] - max(tension_n, 0.0) * q[2]) / den  # r[8]: (R e3)_z
+    if not math.isfinite(m_meas):
+        return m_q_hat
+    m = m_q_hat + (1.0 - math.exp(-dt / rc.quad_mass_tau_s)) * (m_meas - m_q_hat)
+    return min(max(m, m_q_model * (1.0 - rc.quad_mass_range)), m_q_model * (1.0 + rc.quad_mass_range))
+
+
+@njit
 def release_step(st, m_hat, tension_n, airborne, dt, rc):
     """Full-release detector: ``(low_s, released_now)``. The condition (after the estimate has
     once been above three times ``release_mass``) is ``T < release_tension`` when a tension is
@@ -245,4 +272,6 @@ def robust_const(c, realistic: bool) -> RobustConst:
                        inf if r.dob_tau_s is None else r.dob_tau_s,
                        r.release_mass_kg, r.release_tension_n, r.release_time_s, r.switch_tau_s,
                        r.dt_max_s, r.dt_gap_s, r.landing_freeze_m,
-                       0.0 if r.vertical_omega_rad_s is None else r.vertical_omega_rad_s)
+                       0.0 if r.vertical_omega_rad_s is None else r.vertical_omega_rad_s,
+                       inf if r.quad_mass_tau_s is None else r.quad_mass_tau_s, r.quad_mass_range,
+                       r.quad_accel_tau_s)

@@ -11,7 +11,7 @@ import pytest
 
 from companion.controller import Measurement, companion_init, companion_step
 from companion.params import CompanionParams
-from companion.robust_control import routh_ok, scheduled_gains, vertical_body_force
+from companion.robust_control import quad_mass_step, routh_ok, scheduled_gains, vertical_body_force
 from longline.records import columns as C
 from longline.records.summary import summarize
 from longline.sim.run import run
@@ -111,6 +111,44 @@ def test_light_loads_on_the_paper_plant_stay_stable():
                          events=[]))
     assert s["status"] == "completed" and s["stable"] and s["max_psi_q"] < 0.01, s
     assert s["full_release"] is None and np.all(r.log[:, COL["mass_est_kg"]][-100:] > 0.01)
+
+
+def test_quad_mass_estimate_converges_and_holds_where_it_cannot_see():
+    """§5b: hovering under a 0.05 kg load on a cable tilted 10°, a quad 15 % heavier than its
+    model: the estimate reaches the true mass; it stays put without a tension, while falling,
+    and within its range."""
+    rc = companion_const(_mission("paper-mass-realistic.yaml")).robust
+    m_model, m_true, g = 0.42, 0.42 * 1.15, 9.81
+    th = math.radians(10.0)
+    q = (math.sin(th), 0.0, math.cos(th))
+    tension = 0.05 * g / math.cos(th)
+    f = m_true * g + tension * q[2]  # level quad: (R e3)_z = 1, a_q = 0
+    quat, acc0 = (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+    m = m_model
+    for _ in range(int(5.0 / 0.004)):
+        m = quad_mass_step(m, f, quat, tension, q, acc0, 0.004, m_model, g, rc)
+    assert abs(m - m_true) < 0.01 * m_true
+    assert quad_mass_step(m_model, f, quat, math.nan, q, acc0, 0.004, m_model, g, rc) == m_model
+    assert quad_mass_step(m_model, f, quat, tension, q, (0.0, 0.0, -7.0), 0.004, m_model, g, rc) == m_model
+    for _ in range(int(20.0 / 0.004)):  # a thrust that says 2x the mass: bounded
+        m = quad_mass_step(m, 2.0 * f, quat, tension, q, acc0, 0.004, m_model, g, rc)
+    assert m == pytest.approx(m_model * (1.0 + rc.quad_mass_range))
+
+
+@pytest.mark.parametrize("k", [0.8, 1.2])
+def test_a_light_load_under_a_mismatched_quad_flies_with_the_quad_mass_estimate(k):
+    """The lift-off of a 0.05 kg load under a quad 20 % off its model (docs/robust-control.md
+    §5b, "Session 13"): with the model's mass the load law cannot carry the weight it misses and
+    the flight leaves the stable envelope; with the estimate it is stable and lands."""
+    def fly(tau):
+        return _fly(_mission("paper-mass-realistic.yaml", vehicle__load_mass_kg=0.05,
+                             vehicle__quad_mass_kg=0.42 * k, events=[],
+                             companion__robust__quad_mass_tau_s=tau))[1]
+    s = fly(1.0)
+    assert s["status"] == "completed" and s["stable"] and s["landing_error_m"] < 0.02, s
+    assert s["max_load_pos_err_m"] < 0.6 and s["rotors_within_limits"]
+    off = fly(None)
+    assert not off["stable"] and off["max_load_pos_err_m"] > 2.0 * s["max_load_pos_err_m"], off
 
 
 def test_wind_5_m_s_with_gusts_lands():
