@@ -34,9 +34,11 @@ from longline.base import vec as v
 from longline.base.jit import njit
 from longline.base.vec import Quat, Vec3
 
-# history row layout
-H_T, H_PQ, H_VQ, H_S, H_X, H_P = 0, 1, 4, 7, 10, 16
-H_W = 52
+# the state x = (q, ω_c, w): NX entries (w: the wind at the load); history row layout
+NX = 9
+H_T, H_PQ, H_VQ, H_S, H_X = 0, 1, 4, 7, 10
+H_P = H_X + NX
+H_W = H_P + NX * NX
 
 TAUT, SLACK = 0, 1
 # health bits (0: healthy)
@@ -68,6 +70,11 @@ class EstConst(NamedTuple):
     compensate: bool  # re-propagate from the observation's stamp (else: apply it as if now)
     n_hist: int  # rows of the ring buffer (covers the largest latency)
     max_substep_s: float  # RK4 sub-step of the prediction
+    drag_k: float  # ρ C_d A / 2 of the load [kg/m]: drag acceleration -(drag_k/m̂)|v_r| v_r; 0: no drag model
+    drag_min_mass_kg: float  # the m̂ the drag acceleration divides by is at least this
+    q_wind: float  # PSD of the random walk on the horizontal wind w [(m/s)^2/s]
+    wind_tau_s: float  # w decays to 0 with this time constant when unobserved [s]
+    p0_wind: float  # initial variance of w, horizontal [(m/s)^2]; 0 with q_wind 0: the 6-state filter
 
 
 class QuadInput(NamedTuple):
@@ -124,19 +131,22 @@ def _finite3(a):
 
 @njit
 def _x_of(hist, j):
-    return (hist[j, H_X], hist[j, H_X + 1], hist[j, H_X + 2]), (hist[j, H_X + 3], hist[j, H_X + 4], hist[j, H_X + 5])
+    """``(q, ω_c, d)`` of history row ``j``."""
+    b = H_X
+    return ((hist[j, b], hist[j, b + 1], hist[j, b + 2]), (hist[j, b + 3], hist[j, b + 4], hist[j, b + 5]),
+            (hist[j, b + 6], hist[j, b + 7], hist[j, b + 8]))
 
 
 @njit
 def _p_of(hist, j):
-    P = np.empty((6, 6))
-    for i in range(36):
-        P[i // 6, i % 6] = hist[j, H_P + i]
+    P = np.empty((NX, NX))
+    for i in range(NX * NX):
+        P[i // NX, i % NX] = hist[j, H_P + i]
     return P
 
 
 @njit
-def _write(hist, j, t, p_q, v_q, s, q, w, P):
+def _write(hist, j, t, p_q, v_q, s, q, w, d, P):
     hist[j, H_T] = t
     for i in range(3):
         hist[j, H_PQ + i] = p_q[i]
@@ -144,8 +154,9 @@ def _write(hist, j, t, p_q, v_q, s, q, w, P):
         hist[j, H_S + i] = s[i]
         hist[j, H_X + i] = q[i]
         hist[j, H_X + 3 + i] = w[i]
-    for i in range(36):
-        hist[j, H_P + i] = P[i // 6, i % 6]
+        hist[j, H_X + 6 + i] = d[i]
+    for i in range(NX * NX):
+        hist[j, H_P + i] = P[i // NX, i % NX]
 
 
 @njit
@@ -154,18 +165,21 @@ def _vec_of(hist, j, col):
 
 
 @njit
-def _condition(q, w, P):
+def _condition(q, w, d, P):
     """Back onto the constraint set: |q| = 1, ω_c ⊥ q; P projected onto the tangent space
-    (``Π P Πᵀ``, Π = diag(I - qqᵀ, I - qqᵀ)), symmetrised, plus 1e-12 along q (positive definite)."""
+    (``Π P Πᵀ``, Π = diag(I - qqᵀ, I - qqᵀ, I)), symmetrised, plus 1e-12 along q in the q and
+    ω_c blocks and on the wind's diagonal (positive definite). ``d`` is the wind ``w`` (free)."""
     q = v.normalize(q)
     w = v.proj_perp(q, w)
-    Pi = np.zeros((6, 6))
+    Pi = np.zeros((NX, NX))
     for b in range(2):
         for i in range(3):
             for j in range(3):
                 Pi[3 * b + i, 3 * b + j] = (1.0 if i == j else 0.0) - q[i] * q[j]
+    for i in range(3):
+        Pi[6 + i, 6 + i] = 1.0
     Pn = matmul_t(matmul(Pi, P), Pi)
-    for i in range(6):
+    for i in range(NX):
         for j in range(i):
             a = 0.5 * (Pn[i, j] + Pn[j, i])
             Pn[i, j] = a
@@ -174,57 +188,101 @@ def _condition(q, w, P):
         for i in range(3):
             for j in range(3):
                 Pn[3 * b + i, 3 * b + j] += 1e-12 * q[i] * q[j]
-    return q, w, Pn
+    for i in range(6, 9):
+        Pn[i, i] += 1e-12  # the vertical wind (never driven) and a filter without the drag model
+    return q, w, d, Pn
 
 
 @njit
-def _f(q, w, s, l):
-    """Eqs (1), (12): ``(q̇, ω̇_c)``."""
-    return v.cross(w, q), v.scale(1.0 / l, v.cross(q, s))
+def _drag(q, w, wind, v_q, kd, l):
+    """The load's drag acceleration ``-kd |v_r| v_r``, ``v_r = v_l - w``, ``v_l = v_q - l ω_c × q``."""
+    vr = v.sub(v.axpy(-l, v.cross(w, q), v_q), wind)
+    return v.scale(-kd * v.norm(vr), vr), vr
 
 
 @njit
-def _propagate(q, w, P, s, dt, mode, c):
-    """Prediction over ``dt`` with the specific force ``s`` held (RK4 sub-steps; P by the
-    second-order transition ``Φ = I + F h + F² h²/2``). Slack: the pendulum model does not hold;
-    q and ω_c are kept and P grows towards its initial values."""
+def _f(q, w, wind, s, v_q, kd, l, tau):
+    """Eqs (1), (12) with the load's drag (docs/estimator.md): ``q̇ = ω_c × q``,
+    ``ω̇_c = q × (s - a_d) / l``, ``ẇ = -w / τ_w``."""
+    a_d, _vr = _drag(q, w, wind, v_q, kd, l)
+    return v.cross(w, q), v.scale(1.0 / l, v.cross(q, v.sub(s, a_d))), v.scale(-1.0 / tau, wind)
+
+
+@njit
+def _kd(m_hat, c):
+    """``ρ C_d A / (2 m̂)``; 0 (no drag model) while the mass estimate is unknown (NaN or 0)."""
+    return c.drag_k / max(m_hat, c.drag_min_mass_kg) if m_hat > 0.0 else 0.0
+
+
+@njit
+def _propagate(q, w, d, P, s, v_q, kd, dt, mode, c):
+    """Prediction over ``dt`` with the specific force ``s`` and the quad's velocity ``v_q`` held
+    (RK4 sub-steps; P by the second-order transition ``Φ = I + F h + F² h²/2``). ``d`` is the
+    wind. Slack: the pendulum model does not hold; q and w are kept, ω_c is zeroed and P grows
+    towards its initial values."""
     if dt <= 0.0:
-        return q, w, P
+        return q, w, d, P
     if mode == SLACK:
         Pn = P.copy()
         k = min(1.0, dt / 0.1)
         for i in range(3):
             Pn[i, i] += k * (c.p0_angle - Pn[i, i]) if Pn[i, i] < c.p0_angle else 0.0
             Pn[3 + i, 3 + i] += k * (c.p0_rate - Pn[3 + i, 3 + i]) if Pn[3 + i, 3 + i] < c.p0_rate else 0.0
-        return _condition(q, (0.0, 0.0, 0.0), Pn)
+        return _condition(q, (0.0, 0.0, 0.0), d, Pn)
     n = int(math.ceil(dt / c.max_substep_s))
     h = dt / n
+    tau = c.wind_tau_s
+    l = c.l
     for _ in range(n):
-        F = np.zeros((6, 6))
+        a_d, vr = _drag(q, w, d, v_q, kd, l)
+        F = np.zeros((NX, NX))
         skew_into(F, 0, 0, w, 1.0)
         skew_into(F, 0, 3, q, -1.0)
-        skew_into(F, 3, 0, s, -1.0 / c.l)
+        skew_into(F, 3, 0, v.sub(s, a_d), -1.0 / l)
+        if kd > 0.0:  # through the drag: G = ∂ω̇/∂v_r = (kd / l) S(q) (|v_r| I + v_r v_rᵀ/|v_r|)
+            nr = max(v.norm(vr), 1e-9)
+            M = np.zeros((3, 3))
+            for i in range(3):
+                for j in range(3):
+                    M[i, j] = (nr if i == j else 0.0) + vr[i] * vr[j] / nr
+            Sq = np.zeros((3, 3))
+            skew_into(Sq, 0, 0, q, 1.0)
+            G = matmul(Sq, M)
+            Sw = np.zeros((3, 3))
+            skew_into(Sw, 0, 0, w, 1.0)
+            Gq = matmul(G, Sw)  # ∂v_r/∂q = -l S(ω): G (-l S(ω)) · kd/l
+            Gw = matmul(G, Sq)  # ∂v_r/∂ω = l S(q)
+            for i in range(3):
+                for j in range(3):
+                    F[3 + i, j] += -kd * Gq[i, j]
+                    F[3 + i, 3 + j] += kd * Gw[i, j]
+                    F[3 + i, 6 + j] = -kd / l * G[i, j]  # ∂v_r/∂w = -I
+        for i in range(3):
+            F[6 + i, 6 + i] = -1.0 / tau
         F2 = matmul(F, F)
-        Phi = np.zeros((6, 6))
-        for i in range(6):
-            for j in range(6):
+        Phi = np.zeros((NX, NX))
+        for i in range(NX):
+            for j in range(NX):
                 Phi[i, j] = (1.0 if i == j else 0.0) + F[i, j] * h + 0.5 * F2[i, j] * h * h
         P = matmul_t(matmul(Phi, P), Phi)
         qa = c.q_angle * h
-        qw = c.q_acc * h / (c.l * c.l)
+        qw = c.q_acc * h / (l * l)
         for i in range(3):
             for j in range(3):
                 pij = (1.0 if i == j else 0.0) - q[i] * q[j]
                 P[i, j] += qa * pij
                 P[3 + i, 3 + j] += qw * pij
-        k1q, k1w = _f(q, w, s, c.l)
-        k2q, k2w = _f(v.axpy(0.5 * h, k1q, q), v.axpy(0.5 * h, k1w, w), s, c.l)
-        k3q, k3w = _f(v.axpy(0.5 * h, k2q, q), v.axpy(0.5 * h, k2w, w), s, c.l)
-        k4q, k4w = _f(v.axpy(h, k3q, q), v.axpy(h, k3w, w), s, c.l)
+        P[6, 6] += c.q_wind * h
+        P[7, 7] += c.q_wind * h
+        k1q, k1w, k1d = _f(q, w, d, s, v_q, kd, l, tau)
+        k2q, k2w, k2d = _f(v.axpy(0.5 * h, k1q, q), v.axpy(0.5 * h, k1w, w), v.axpy(0.5 * h, k1d, d), s, v_q, kd, l, tau)
+        k3q, k3w, k3d = _f(v.axpy(0.5 * h, k2q, q), v.axpy(0.5 * h, k2w, w), v.axpy(0.5 * h, k2d, d), s, v_q, kd, l, tau)
+        k4q, k4w, k4d = _f(v.axpy(h, k3q, q), v.axpy(h, k3w, w), v.axpy(h, k3d, d), s, v_q, kd, l, tau)
         q = v.axpy(h / 6.0, v.add(v.add(k1q, k4q), v.scale(2.0, v.add(k2q, k3q))), q)
         w = v.axpy(h / 6.0, v.add(v.add(k1w, k4w), v.scale(2.0, v.add(k2w, k3w))), w)
-        q, w, P = _condition(q, w, P)
-    return q, w, P
+        d = v.axpy(h / 6.0, v.add(v.add(k1d, k4d), v.scale(2.0, v.add(k2d, k3d))), d)
+        q, w, d, P = _condition(q, w, d, P)
+    return q, w, d, P
 
 
 @njit
@@ -240,12 +298,14 @@ def est_init(c, t_s, inp, q0, w0):
     """The estimator at ``t_s`` with the quad at ``inp``, the cable at ``q0`` (unit, load → quad;
     e.g. ``(0, 0, 1)``: hanging) and ``w0``, with the initial covariance of the parameters."""
     hist = np.zeros((c.n_hist, H_W))
-    P = np.zeros((6, 6))
+    P = np.zeros((NX, NX))
     for i in range(3):
         P[i, i] = c.p0_angle
         P[3 + i, 3 + i] = c.p0_rate
-    q, w, P = _condition(q0, w0, P)
-    _write(hist, 0, t_s, inp.p_q, inp.v_q, _specific_force(inp, c), q, w, P)
+    P[6, 6] = c.p0_wind
+    P[7, 7] = c.p0_wind
+    q, w, d, P = _condition(q0, w0, (0.0, 0.0, 0.0), P)
+    _write(hist, 0, t_s, inp.p_q, inp.v_q, _specific_force(inp, c), q, w, d, P)
     return EstState(hist, 0, 1, TAUT, t_s, 0.0, 0, 0, 0, inp.m_hat_kg, v.axpy(-c.l, q, inp.p_q), c.l)
 
 
@@ -275,17 +335,17 @@ def est_predict(st, t_s, inp, c):
             hist[j, H_VQ + i] = v_q[i]
         return EstState(hist, j, st.count, st.mode, st.t_fix, st.nis, st.n_rej, st.n_acc, st.n_bad,
                         m_hat, st.p_fix, st.len_m)
-    q, w = _x_of(hist, j)
-    q, w, P = _propagate(q, w, _p_of(hist, j), s, t_s - t0, st.mode, c)
+    q, w, d = _x_of(hist, j)
+    q, w, d, P = _propagate(q, w, d, _p_of(hist, j), s, v_q, _kd(m_hat, c), t_s - t0, st.mode, c)
     jn = (j + 1) % c.n_hist
-    _write(hist, jn, t_s, p_q, v_q, s, q, w, P)
+    _write(hist, jn, t_s, p_q, v_q, s, q, w, d, P)
     return EstState(hist, jn, min(st.count + 1, c.n_hist), st.mode, st.t_fix, st.nis, st.n_rej,
                     st.n_acc, st.n_bad, m_hat, st.p_fix, st.len_m)
 
 
 @njit
-def _kalman(q, w, P, z, hx, H, Rd, gate):
-    """Joseph-form EKF update; returns ``(q, w, P, nis_per_dof, accepted)``."""
+def _kalman(q, w, d, P, z, hx, H, Rd, gate):
+    """Joseph-form EKF update; returns ``(q, w, d, P, nis_per_dof, accepted)``."""
     m = z.shape[0]
     HP = matmul(H, P)
     S = matmul_t(HP, H)
@@ -293,7 +353,7 @@ def _kalman(q, w, P, z, hx, H, Rd, gate):
         S[i, i] += Rd[i]
     L, ok = cholesky(S)
     if not ok:
-        return q, w, P, math.inf, False
+        return q, w, d, P, math.inf, False
     nu = np.empty((m, 1))
     for i in range(m):
         nu[i, 0] = z[i] - hx[i]
@@ -303,23 +363,24 @@ def _kalman(q, w, P, z, hx, H, Rd, gate):
         nis += nu[i, 0] * sn[i, 0]
     nis = nis / m
     if not (nis <= gate):
-        return q, w, P, nis, False
-    K = np.transpose(chol_solve(L, HP))  # P Hᵀ S⁻¹ (6 x m)
+        return q, w, d, P, nis, False
+    K = np.transpose(chol_solve(L, HP))  # P Hᵀ S⁻¹ (NX x m)
     dx = matmul(K, nu)
     ikh = -matmul(K, H)
-    for i in range(6):
+    for i in range(NX):
         ikh[i, i] += 1.0
     Pn = matmul_t(matmul(ikh, P), ikh)
-    for i in range(6):
-        for j in range(6):
+    for i in range(NX):
+        for j in range(NX):
             s = 0.0
             for r in range(m):
                 s += K[i, r] * Rd[r] * K[j, r]
             Pn[i, j] += s
     q = (q[0] + dx[0, 0], q[1] + dx[1, 0], q[2] + dx[2, 0])
     w = (w[0] + dx[3, 0], w[1] + dx[4, 0], w[2] + dx[5, 0])
-    q, w, Pn = _condition(q, w, Pn)
-    return q, w, Pn, nis, True
+    d = (d[0] + dx[6, 0], d[1] + dx[7, 0], d[2] + dx[8, 0])
+    q, w, d, Pn = _condition(q, w, d, Pn)
+    return q, w, d, Pn, nis, True
 
 
 @njit
@@ -328,14 +389,14 @@ def _measure(kind, q, w, p_q, v_q, obs, c):
     if kind == K_DIR:
         z = np.array([obs[0], obs[1], obs[2]])
         hx = np.array([q[0], q[1], q[2]])
-        H = np.zeros((3, 6))
+        H = np.zeros((3, NX))
         for i in range(3):
             H[i, i] = 1.0
         return z, hx, H, np.full(3, c.dir_var)
     m = 6 if kind == K_POSVEL else 3
     z = np.empty(m)
     hx = np.empty(m)
-    H = np.zeros((m, 6))
+    H = np.zeros((m, NX))
     Rd = np.empty(m)
     pl = v.axpy(-c.l, q, p_q)  # p_l = p_q - l q
     for i in range(3):
@@ -355,20 +416,23 @@ def _measure(kind, q, w, p_q, v_q, obs, c):
 
 
 @njit
-def _reinit(p_q, v_q, obs, has_vel, c):
-    """Cable state from one fix's geometry: q = (p_q - p_l)/|p_q - p_l|, ω_c = q × (v_q - v_l)/|d|."""
+def _reinit(p_q, v_q, obs, has_vel, wind, P_old, c):
+    """Cable state from one fix's geometry: q = (p_q - p_l)/|p_q - p_l|, ω_c = q × (v_q - v_l)/|d|;
+    the wind and its variance are kept (the air did not change with the cable)."""
     d = v.sub(p_q, (obs[0], obs[1], obs[2]))
     n = max(v.norm(d), 1e-6)
     q = v.scale(1.0 / n, d)
     w = (0.0, 0.0, 0.0)
     if has_vel:
         w = v.scale(1.0 / n, v.cross(q, v.sub(v_q, (obs[3], obs[4], obs[5]))))
-    P = np.zeros((6, 6))
+    P = np.zeros((NX, NX))
     for i in range(3):
         P[i, i] = c.pos_var / (n * n) + 1e-6
         P[3 + i, 3 + i] = c.vel_var / (n * n) + 1e-4 if has_vel else c.p0_rate
-    q, w, P = _condition(q, w, P)
-    return q, w, P, n
+        for j in range(3):
+            P[6 + i, 6 + j] = P_old[6 + i, 6 + j]
+    q, w, d, P = _condition(q, w, wind, P)
+    return q, w, d, P, n
 
 
 @njit
@@ -395,8 +459,9 @@ def _observe(st, t_obs, kind, obs, c):
         k += 1
     if hist[j, H_T] > t_obs:  # older than the buffer
         return _count(st, st.mode, st.nis, 0, 0, 1)
-    q, w = _x_of(hist, j)
+    q, w, d = _x_of(hist, j)
     P = _p_of(hist, j)
+    kd = _kd(st.m_hat, c)
     p_q, v_q = _vec_of(hist, j, H_PQ), _vec_of(hist, j, H_VQ)
     jn = (j + 1) % N
     if j != head:  # to the stamp with the next interval's input; quad state interpolated
@@ -404,7 +469,7 @@ def _observe(st, t_obs, kind, obs, c):
         a = tau / (hist[jn, H_T] - hist[j, H_T])
         p_q = v.axpy(a, v.sub(_vec_of(hist, jn, H_PQ), p_q), p_q)
         v_q = v.axpy(a, v.sub(_vec_of(hist, jn, H_VQ), v_q), v_q)
-        q, w, P = _propagate(q, w, P, _vec_of(hist, jn, H_S), tau, st.mode, c)
+        q, w, d, P = _propagate(q, w, d, P, _vec_of(hist, jn, H_S), _vec_of(hist, jn, H_VQ), kd, tau, st.mode, c)
     mode, n_rej, n_acc, n_bad, t_fix, p_fix, len_m = st.mode, st.n_rej, st.n_acc, st.n_bad, st.t_fix, st.p_fix, st.len_m
     nis = 0.0
     accepted = False
@@ -416,36 +481,38 @@ def _observe(st, t_obs, kind, obs, c):
         slack_now = dist < c.l - margin
         if slack_now or mode == SLACK or n_rej + 1 >= c.n_reset and n_rej > 0:
             # slack, back to taut, or lost: the geometry of this fix (no gate)
-            q, w, P, len_m = _reinit(p_q, v_q, obs, has_vel, c)
+            q, w, d, P, len_m = _reinit(p_q, v_q, obs, has_vel, d, P, c)
             mode = SLACK if slack_now else TAUT
             len_m = min(len_m, c.l) if mode == SLACK else c.l
             accepted = True
         else:
             z, hx, H, Rd = _measure(kind, q, w, p_q, v_q, obs, c)
-            q, w, P, nis, accepted = _kalman(q, w, P, z, hx, H, Rd, c.gate)
+            q, w, d, P, nis, accepted = _kalman(q, w, d, P, z, hx, H, Rd, c.gate)
         if accepted:
             t_fix, p_fix = max(t_fix, t_obs), pl
     elif kind == K_DIR:
         if mode == TAUT:
             z, hx, H, Rd = _measure(kind, q, w, p_q, v_q, obs, c)
-            q, w, P, nis, accepted = _kalman(q, w, P, z, hx, H, Rd, c.gate)
+            q, w, d, P, nis, accepted = _kalman(q, w, d, P, z, hx, H, Rd, c.gate)
         else:
             accepted = True  # slack: the direction of a slack line says nothing of the load
     if not accepted:
         return EstState(hist, head, st.count, mode, t_fix, nis, n_rej + 1, n_acc, n_bad + 1, st.m_hat,
                         p_fix, len_m)
     if j == head:
-        _write(hist, head, t_obs, p_q, v_q, _vec_of(hist, head, H_S), q, w, P)
+        _write(hist, head, t_obs, p_q, v_q, _vec_of(hist, head, H_S), q, w, d, P)
     else:
-        q, w, P = _propagate(q, w, P, _vec_of(hist, jn, H_S), hist[jn, H_T] - t_obs, mode, c)
+        q, w, d, P = _propagate(q, w, d, P, _vec_of(hist, jn, H_S), _vec_of(hist, jn, H_VQ), kd,
+                                hist[jn, H_T] - t_obs, mode, c)
         _write(hist, jn, hist[jn, H_T], _vec_of(hist, jn, H_PQ), _vec_of(hist, jn, H_VQ),
-               _vec_of(hist, jn, H_S), q, w, P)
+               _vec_of(hist, jn, H_S), q, w, d, P)
         i = jn
         while i != head:
             i2 = (i + 1) % N
-            q, w, P = _propagate(q, w, P, _vec_of(hist, i2, H_S), hist[i2, H_T] - hist[i, H_T], mode, c)
+            q, w, d, P = _propagate(q, w, d, P, _vec_of(hist, i2, H_S), _vec_of(hist, i2, H_VQ), kd,
+                                    hist[i2, H_T] - hist[i, H_T], mode, c)
             _write(hist, i2, hist[i2, H_T], _vec_of(hist, i2, H_PQ), _vec_of(hist, i2, H_VQ),
-                   _vec_of(hist, i2, H_S), q, w, P)
+                   _vec_of(hist, i2, H_S), q, w, d, P)
             i = i2
     return EstState(hist, head, st.count, mode, t_fix, nis, 0, n_acc + 1, n_bad, st.m_hat, p_fix, len_m)
 
@@ -486,11 +553,12 @@ def est_update_tension(st, t_s, tension_n, c):
 
 @njit
 def est_output(st, t_s, c):
-    """q, ω_c, p_l, v_l, p̈_l (eq 11) at the current stamp, the health bits and the last NIS."""
+    """q, ω_c, p_l, v_l, p̈_l (eq 11 plus the load's external acceleration d) at the current
+    stamp, the health bits and the last NIS."""
     hist, j = st.hist, st.head
-    q, w = _x_of(hist, j)
+    q, w, d = _x_of(hist, j)
     p_q, v_q, s = _vec_of(hist, j, H_PQ), _vec_of(hist, j, H_VQ), _vec_of(hist, j, H_S)
-    pa = hist[j, H_P] + hist[j, H_P + 7] + hist[j, H_P + 14]
+    pa = hist[j, H_P] + hist[j, H_P + NX + 1] + hist[j, H_P + 2 * (NX + 1)]
     angle_std = math.sqrt(max(pa, 0.0))
     health = 0
     if t_s - st.t_fix > c.fix_timeout_s:
@@ -512,5 +580,7 @@ def est_output(st, t_s, c):
     else:
         k = c.m_q * (v.dot(q, s) + c.l * w2) / (c.m_q + max(st.m_hat, 0.0))
     k = max(k, 0.0)  # the cable only pulls
-    a_l = (k * q[0], k * q[1], k * q[2] - c.g)
+    a_d, _vr = _drag(q, w, d, v_q, _kd(st.m_hat, c), c.l)
+    a_d = v.proj_perp(q, a_d)  # along q the drag changes the tension only
+    a_l = (k * q[0] + a_d[0], k * q[1] + a_d[1], k * q[2] - c.g + a_d[2])
     return EstOutput(q, w, p_l, v_l, a_l, health, st.nis, angle_std)

@@ -48,7 +48,8 @@ class TensionParams(Params):
 
 
 class CableEstimatorParams(Params):
-    """The EKF on (q, ω_c): process model eqs (1), (12); docs/estimator.md."""
+    """The EKF on (q, ω_c, w): process model eqs (1), (12) with the load's drag in the wind w;
+    docs/estimator.md."""
 
     input_source: Literal["imu", "thrust"] = param(
         "imu", "", doc="quad specific force from the IMU (actual thrust, lag and drag included) or "
@@ -73,6 +74,16 @@ class CableEstimatorParams(Params):
     compensate_latency: bool = param(True, "", doc="re-propagate from each observation's stamp")
     max_latency_s: float = param(0.1, "s", ge=0.0, le=0.25, doc="oldest observation the history covers")
     max_substep_s: float = param(0.005, "s", gt=0.0, le=0.1, doc="RK4 sub-step of the prediction")
+    load_drag: bool = param(True, "", doc="model the load's drag and estimate the wind (docs/estimator.md); "
+                                          "off: the 6-state filter on (q, ω_c) alone")
+    load_cd_area_m2: float = param(0.01, "m^2", gt=0.0, le=10.0, doc="C_d A of the load")
+    air_density_kg_m3: float = param(1.225, "kg/m^3", gt=0.0, le=2.0, doc="rho")
+    drag_min_mass_kg: float = param(0.01, "kg", gt=0.0, le=100.0,
+                                    doc="the drag acceleration divides by max(m_hat, this)")
+    wind_noise_m_s: float = param(0.3, "m/s/sqrt(s)", gt=0.0, le=100.0,
+                                  doc="random walk on the horizontal wind (gusts)")
+    wind_tau_s: float = param(60.0, "s", gt=0.0, le=1e5, doc="the wind estimate decays to 0 with this")
+    initial_wind_std_m_s: float = param(3.0, "m/s", gt=0.0, le=100.0, doc="initial std of the wind, per axis")
     load_fix: LoadFixParams = LoadFixParams()
     cable_dir: CableDirParams = CableDirParams()
     tension: TensionParams = TensionParams()
@@ -99,4 +110,7 @@ def est_const(p: CableEstimatorParams, cable_length_m: float, quad_mass_kg: floa
                     p.load_fix.position_noise_std_m ** 2, p.load_fix.velocity_noise_std_m_s ** 2,
                     p.cable_dir.noise_std_rad ** 2, p.tension.slack_below_n, p.slack_margin_m,
                     p.gate_nis, p.reset_after_rejections, p.fix_timeout_s, p.max_angle_std_rad,
-                    p.compensate_latency, n_hist, p.max_substep_s)
+                    p.compensate_latency, n_hist, p.max_substep_s,
+                    0.5 * p.air_density_kg_m3 * p.load_cd_area_m2 if p.load_drag else 0.0, p.drag_min_mass_kg,
+                    p.wind_noise_m_s ** 2 if p.load_drag else 0.0, p.wind_tau_s,
+                    p.initial_wind_std_m_s ** 2 if p.load_drag else 0.0)

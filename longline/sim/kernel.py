@@ -77,7 +77,7 @@ def fly(plant, s0, m_l0, m_hat0, ac, cc, dt_s, ratio, n_max, hold_steps, transit
     k = 0
     while k < n_max:
         if k > 0:
-            aux = sensors_step(plant, aux, s, m_l, k)
+            aux = sensors_step(plant, aux, s, m_l, k, cst.m_hat)
         if k > 0 and k % ratio == 0:
             cst, sp, dg = companion_step(cst, companion_view(plant, aux, s, k), dt_c, cc)
             if link and n_sent < len(sp_due):

@@ -6,8 +6,9 @@ A part is its constants (``PaperPlant``: the paper's rigid cable, exact sensing,
 
 =====================================  ==========================================================
 ``sensors_init(plant, s, m_l)``        the part's sensor state (``aux``) at the start
-``sensors_step(plant, aux, s, m_l, k)`` ... after physics step ``k`` > 0 (the realistic part's
-                                       noise, bias and delay line of readings)
+``sensors_step(plant, aux, s, m_l, k,  after physics step ``k`` > 0 (the realistic part's
+m_hat)``                               noise, bias and delay line of readings; ``m_hat``: the
+                                       companion's load-mass estimate, for its cable EKF)
 ``companion_view(plant, aux, s, k)``    the companion's ``Measurement`` at step ``k``
 ``attitude_view(plant, aux, s)``        ``(quat, w_q)`` the autopilot's attitude loop senses
 ``motor_gate(plant, loc, f, tau)``      ``(f, tau)`` applied (realistic: motors cut in OFF, 14)
@@ -120,7 +121,7 @@ def _paper_sensors_init(plant, s, m_l):
 
 
 @njit
-def _paper_sensors_step(plant, aux, s, m_l, k):
+def _paper_sensors_step(plant, aux, s, m_l, k, m_hat):
     return aux
 
 
@@ -214,7 +215,7 @@ def _record_fix(fixes, k, n_fix, rd):
 
 
 @njit
-def _obs_step(plant, est, fixes, last_fix, rd, delay, k):
+def _obs_step(plant, est, fixes, last_fix, rd, delay, k, m_hat):
     """Degraded load observations at step ``k``: record a fix (every ``n_fix`` steps, the
     reading of now), and at a control tick predict the EKF to the late quad reading's stamp, fuse
     the fixes that have arrived (each at its own stamp) and return the companion's measurement."""
@@ -224,7 +225,8 @@ def _obs_step(plant, est, fixes, last_fix, rd, delay, k):
         _record_fix(fixes, k, lo.n_fix, rd)
     old = _late_reading(plant, delay, k)
     t_q = max(k - plant.n_lat, 0) * lo.dt_s
-    est = ce.est_predict(est, t_q, ce.QuadInput(old.p_q, old.v_q, old.quat, 0.0, old.acc_b, math.nan), lo.ec)
+    # m_hat: the companion's load-mass estimate (the EKF's drag acceleration, docs/estimator.md)
+    est = ce.est_predict(est, t_q, ce.QuadInput(old.p_q, old.v_q, old.quat, 0.0, old.acc_b, m_hat), lo.ec)
     newest = last_fix
     for i in range(nb):  # the arrived fixes not yet fused, oldest first (at most a few)
         j = -1
@@ -272,14 +274,14 @@ def _real_sensors_init(plant, s, m_l):
 
 
 @njit
-def _real_sensors_step(plant, aux, s, m_l, k):
+def _real_sensors_step(plant, aux, s, m_l, k, m_hat):
     rng, delay, _rd, _exact, est, fixes, last_fix, meas = aux
     exact = real_reading(s, m_l, plant.rc)
     rng, rd = sense(rng, exact, plant.sc)
     _pack(delay, k % (plant.n_lat + 1), rd)
     if plant.lo.n_fix > 0 and (k % plant.lo.n_fix == 0 or k % plant.lo.ratio == 0):
         if k % plant.lo.ratio == 0:
-            est, last_fix, meas = _obs_step(plant, est, fixes, last_fix, rd, delay, k)
+            est, last_fix, meas = _obs_step(plant, est, fixes, last_fix, rd, delay, k, m_hat)
         else:  # only record the fix
             _record_fix(fixes, k, plant.lo.n_fix, rd)
     return rng, delay, rd, exact, est, fixes, last_fix, meas

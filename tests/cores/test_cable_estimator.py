@@ -17,6 +17,7 @@ from pydantic import ValidationError
 from companion import cable_estimator as ce
 from companion.estimator_eval import replay
 from companion.estimator_params import CableEstimatorParams, est_const
+from longline.base import vec as v
 from longline.tools.estimator_replay import (
     FIX_LATENCY_S,
     FIX_STD_M,
@@ -37,7 +38,7 @@ def _hover_input(p_q=(0.0, 0.0, L_M)) -> ce.QuadInput:
 
 
 def _p(st) -> np.ndarray:
-    return st.hist[st.head, ce.H_P:ce.H_P + 36].reshape(6, 6)
+    return st.hist[st.head, ce.H_P:ce.H_P + ce.NX * ce.NX].reshape(ce.NX, ce.NX)
 
 
 def test_perfect_fast_fixes_track_the_truth():
@@ -62,15 +63,58 @@ def test_replay_meets_the_issue_targets(name):
 
 
 def test_latency_compensation_beats_none():
-    """5 mm fixes (with 2 cm the smoothing dominates and 50 ms hardly matter: docs/estimator.md)."""
+    """5 mm fixes (with 2 cm the smoothing dominates and 50 ms hardly matter: docs/estimator.md).
+    The 6-state filter, whose model is exact on the paper plant: the load-acceleration state of
+    the default filter takes up part of an uncompensated delay as a bias, which hides the effect."""
     tr, dt, ratio, m = trajectory("paper-mass.yaml")
     fix = {"position_noise_std_m": 0.005}
     for lat in (FIX_LATENCY_S, 0.1):
-        on = replay(tr, const_for(m, ratio, dt, load_fix=fix), ratio, 10.0, lat, 0.005, seed=1)
-        off = replay(tr, const_for(m, ratio, dt, load_fix=fix, compensate_latency=False), ratio, 10.0, lat,
-                     0.005, seed=1)
+        on = replay(tr, const_for(m, ratio, dt, load_fix=fix, load_drag=False), ratio, 10.0, lat, 0.005, seed=1)
+        off = replay(tr, const_for(m, ratio, dt, load_fix=fix, compensate_latency=False, load_drag=False),
+                     ratio, 10.0, lat, 0.005, seed=1)
         for key in ("angle_rmse_deg", "load_vel_rmse_m_s", "cable_rate_rmse_rad_s", "load_pos_rmse_m"):
             assert on[key] < 0.5 * off[key], (lat, key, on[key], off[key])
+
+
+def _steady_drag_run(c, theta_rad, t_end_s=20.0):
+    """A hovering quad whose 0.05 kg load hangs at ``theta`` from the vertical in a steady wind
+    (its drag at rest, ``(ρ C_d A / 2m) W²``, balances the weight's share): fixes at 10 Hz, 50 ms
+    late, 5 mm noise. Returns the last output, the true cable direction, the wind speed and the state."""
+    rng = np.random.default_rng(3)
+    m_l = 0.05
+    kd = 0.5 * 1.225 * 0.01 / m_l  # the estimator's defaults (air density, C_d A)
+    wind = math.sqrt(9.81 * math.tan(theta_rad) / kd)
+    q_true = (math.sin(theta_rad), 0.0, math.cos(theta_rad))
+    p_q = (0.0, 0.0, 2.0)
+    p_l = v.axpy(-L_M, q_true, p_q)
+    inp = ce.QuadInput(p_q, (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), 5.0, (0.0, 0.0, 9.81), m_l)
+    st = ce.est_init(c, 0.0, inp, (0.0, 0.0, 1.0), (0.0, 0.0, 0.0))
+    t, k = 0.0, 0
+    while t < t_end_s:
+        k += 1
+        t = k * 0.004
+        st = ce.est_predict(st, t, inp, c)
+        if k % 25 == 0:
+            fix = ce.LoadFix(tuple(float(x) for x in np.add(p_l, rng.normal(0.0, 0.005, 3))), (0.0, 0.0, 0.0), False)
+            st = ce.est_update_load_fix(st, t - 0.05, fix, c)
+    return ce.est_output(st, t, c), q_true, wind, st
+
+
+def test_the_drag_model_carries_a_steady_wind():
+    """A 0.05 kg load held 20° off the vertical by a steady wind: eq (12) alone swings it back
+    towards the vertical between fixes; with the load's drag in the model and the wind in the
+    state (docs/estimator.md) the cable angle, the load velocity and the load acceleration (0: at
+    rest; eq 11 alone reads the drag as g sin θ cos θ sideways) are right, and the wind is found."""
+    fix = {"position_noise_std_m": 0.005}
+    errs = {}
+    for on in (False, True):
+        o, q_true, wind, st = _steady_drag_run(_const(load_fix=fix, load_drag=on), math.radians(20.0))
+        errs[on] = (math.degrees(math.acos(min(1.0, v.dot(o.q, q_true)))), v.norm(o.v_l),
+                    math.hypot(o.a_l[0], o.a_l[1]), st.hist[st.head, ce.H_X + 6], wind)
+    ang_on, vel_on, acc_on, w_on, wind = errs[True]
+    ang_off, _vel_off, acc_off, _w, _ = errs[False]
+    assert ang_on < 0.5 and vel_on < 0.02 and acc_on < 0.2 and abs(w_on + wind) < 0.1 * wind, errs  # the load trails to -x: the wind blows to -x
+    assert acc_off > 2.0 and ang_off > 2.0 * ang_on, errs
 
 
 def test_garbage_and_outliers_are_rejected_and_covariance_stays_positive_definite():
