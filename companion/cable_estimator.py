@@ -1,6 +1,7 @@
-"""Cable/load state estimator: an extended Kalman filter on the cable direction q and the cable
-angular velocity ω_c, driven at the control rate by the quad's high-rate state and corrected by
-low-rate, noisy, late load observations. Equations, noise and latency handling: docs/estimator.md.
+"""Cable/load state estimator: an extended Kalman filter on the cable direction q, the cable
+angular velocity ω_c and the wind w at the load, driven at the control rate by the quad's
+high-rate state and corrected by low-rate, noisy, late load observations. Equations, noise and
+latency handling: docs/estimator.md.
 
 Pure and numba-compiled (``longline.base.jit.njit``): plain functions over NamedTuples of floats,
 tuples and small numpy arrays; the same source runs interpreted with ``NUMBA_DISABLE_JIT=1``.
@@ -14,8 +15,11 @@ Model (world frame z up, q from the load to the quad, ``p_q = p_l + l q``):
   ``ω̇_c = q × u / (m_q l)``: the IMU form (``s = R acc_b``) and the thrust form
   (``s = f R e3 / m_q``) give the same cable rate; the IMU form also carries the actual rotor
   thrust, motor lag and quad drag;
+- the load's drag (not in the paper): ``a_d = -(ρ C_d A / 2 m̂) |v_r| v_r`` on its airspeed
+  ``v_r = v_l - w``, so ``ω̇_c = q × (s - a_d) / l``; ``w`` a random walk (``drag_k`` 0: the
+  paper's model, and ``w`` stays out of it);
 - eq (11): ``p̈_l + g e3 = (q·s + l|ω_c|²) q``, mass-free with the IMU; with the thrust only,
-  ``(q·u + m_q l|ω_c|²) q / (m_q + m̂_l)``.
+  ``(q·u + m_q l|ω_c|²) q / (m_q + m̂_l)``; plus the drag's part normal to q.
 
 State ownership: ``EstState.hist`` (a ring buffer of past inputs and posteriors, used to
 re-propagate from a late observation's stamp) is updated **in place**; every call returns the
