@@ -150,8 +150,9 @@ def _clip_thrust(f, cc):
 
 
 @njit
-def _ground_step(st, meas, dt, cc):
-    """Locations 9, 10, 12, 13, 14: the quad position loop of ``companion.ground_ops``."""
+def _ground_step(st, meas, dt, cc, m_q):
+    """Locations 9, 10, 12, 13, 14: the quad position loop of ``companion.ground_ops``; ``m_q``: the
+    quad mass the lift-off takes out of the lifting force (the model's, or robust §5b's estimate)."""
     lc = cc.load
     zero = (0.0, 0.0, 0.0)
     gnd, loc, f_vec = go.ground_step(st.gnd, st.auto.loc, meas.p_l, meas.p_q, meas.v_q,
@@ -164,8 +165,7 @@ def _ground_step(st, meas, dt, cc):
     if loc == am.LO:  # lift-off: the paper's LO from the load's measured state, m̂ from the lifting force
         s_m, h_m = _along_track(meas.p_l, cc.traj)
         auto = AutomatonState(am.LO, s_m, 0.0, 0.0, h_m, cc.traj.climb_rate_m_s, st.auto.leg, 0.0)
-        m_hat = min(max((f_vec[2] - st.rb.m_q_hat * lc.g) / lc.g, lc.m_min), lc.m_max)  # the quad's
-        # weight as estimated (robust §5b; the model's m_q otherwise): the rest of the lifting force is the load's
+        m_hat = min(max((f_vec[2] - m_q * lc.g) / lc.g, lc.m_min), lc.m_max)  # the rest is the load's
         r0 = am.reference(auto, cc.traj)
         blend = blend_init(r0.p, meas.v_l, zero)
     if v.norm(f_vec) > 0.0:
@@ -216,7 +216,7 @@ def companion_step(st, meas, dt, cc):
     if cc.robust.on:
         return robust_step(st, meas, dt, cc)
     if cc.ground.enabled and _ground_loc(st.auto.loc):
-        return _ground_step(st, meas, dt, cc)
+        return _ground_step(st, meas, dt, cc, cc.load.m_q)
     s_m, h_m = _along_track(meas.p_l, cc.traj)
     auto, t_loc, gnd = _advance(st, meas, dt, dt, s_m, h_m, cc)
     accel = deriv3_step(st.accel, meas.v_l, dt, cc.accel_tau_s)
@@ -270,12 +270,6 @@ def _with_rb(st, rb):
 
 
 @njit
-def _with_quad_mass(rb, m_q_hat):
-    return RobustState(rb.i_f, rb.d_hat, rb.acc, rb.m_peak, rb.low_s, rb.released, rb.t_rel, rb.off_p, rb.off_v,
-                       rb.n_gaps, rb.n_limited, m_q_hat, rb.acc_q, rb.f_prev)
-
-
-@njit
 def robust_step(st, meas, dt_in, cc):
     """``companion_step`` of the ``robust`` controller (same inputs, same outputs).
 
@@ -303,8 +297,7 @@ def robust_step(st, meas, dt_in, cc):
         if st.auto.loc == go.LT:  # hovering over the load on a taut cable: the quad's weight is seen
             m_q_hat = quad_mass_step(m_q_hat, rb.f_prev, meas.quat, meas.tension_n, meas.q, acc_q.d, dt,
                                      lc.m_q, lc.g, rc)
-            st = _with_rb(st, _with_quad_mass(rb, m_q_hat))
-        new, sp, dg = _ground_step(st, meas, dt, cc)
+        new, sp, dg = _ground_step(st, meas, dt, cc, m_q_hat)
         rb2 = RobustState(rb.i_f, rb.d_hat, deriv3_init(meas.v_l), rb.m_peak, 0.0, rb.released, rb.t_rel + dt,
                           rb.off_p, rb.off_v, n_gaps, rb.n_limited, m_q_hat, acc_q, sp.thrust_n)
         return _with_rb(new, rb2), sp, dg
