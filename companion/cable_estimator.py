@@ -135,7 +135,7 @@ def _finite3(a):
 
 @njit
 def _x_of(hist, j):
-    """``(q, ω_c, d)`` of history row ``j``."""
+    """``(q, ω_c, w)`` of history row ``j`` (``wnd``: the wind ``w``; ``w`` is ω_c in the code)."""
     b = H_X
     return ((hist[j, b], hist[j, b + 1], hist[j, b + 2]), (hist[j, b + 3], hist[j, b + 4], hist[j, b + 5]),
             (hist[j, b + 6], hist[j, b + 7], hist[j, b + 8]))
@@ -150,7 +150,7 @@ def _p_of(hist, j):
 
 
 @njit
-def _write(hist, j, t, p_q, v_q, s, q, w, d, P):
+def _write(hist, j, t, p_q, v_q, s, q, w, wnd, P):
     hist[j, H_T] = t
     for i in range(3):
         hist[j, H_PQ + i] = p_q[i]
@@ -158,7 +158,7 @@ def _write(hist, j, t, p_q, v_q, s, q, w, d, P):
         hist[j, H_S + i] = s[i]
         hist[j, H_X + i] = q[i]
         hist[j, H_X + 3 + i] = w[i]
-        hist[j, H_X + 6 + i] = d[i]
+        hist[j, H_X + 6 + i] = wnd[i]
     for i in range(NX * NX):
         hist[j, H_P + i] = P[i // NX, i % NX]
 
@@ -169,10 +169,10 @@ def _vec_of(hist, j, col):
 
 
 @njit
-def _condition(q, w, d, P):
+def _condition(q, w, wnd, P):
     """Back onto the constraint set: |q| = 1, ω_c ⊥ q; P projected onto the tangent space
     (``Π P Πᵀ``, Π = diag(I - qqᵀ, I - qqᵀ, I)), symmetrised, plus 1e-12 along q in the q and
-    ω_c blocks and on the wind's diagonal (positive definite). ``d`` is the wind ``w`` (free)."""
+    ω_c blocks and on the wind's diagonal (positive definite). ``wnd``: the wind (unconstrained)."""
     q = v.normalize(q)
     w = v.proj_perp(q, w)
     Pi = np.zeros((NX, NX))
@@ -194,7 +194,7 @@ def _condition(q, w, d, P):
                 Pn[3 * b + i, 3 * b + j] += 1e-12 * q[i] * q[j]
     for i in range(6, 9):
         Pn[i, i] += 1e-12  # the vertical wind (never driven) and a filter without the drag model
-    return q, w, d, Pn
+    return q, w, wnd, Pn
 
 
 @njit
@@ -219,26 +219,26 @@ def _kd(m_hat, c):
 
 
 @njit
-def _propagate(q, w, d, P, s, v_q, kd, dt, mode, c):
+def _propagate(q, w, wnd, P, s, v_q, kd, dt, mode, c):
     """Prediction over ``dt`` with the specific force ``s`` and the quad's velocity ``v_q`` held
-    (RK4 sub-steps; P by the second-order transition ``Φ = I + F h + F² h²/2``). ``d`` is the
-    wind. Slack: the pendulum model does not hold; q and w are kept, ω_c is zeroed and P grows
-    towards its initial values."""
+    (RK4 sub-steps; P by the second-order transition ``Φ = I + F h + F² h²/2``); ``wnd``: the
+    wind. Slack: the pendulum model does not hold; q and the wind are kept, ω_c is zeroed and P
+    grows towards its initial values."""
     if dt <= 0.0:
-        return q, w, d, P
+        return q, w, wnd, P
     if mode == SLACK:
         Pn = P.copy()
         k = min(1.0, dt / 0.1)
         for i in range(3):
             Pn[i, i] += k * (c.p0_angle - Pn[i, i]) if Pn[i, i] < c.p0_angle else 0.0
             Pn[3 + i, 3 + i] += k * (c.p0_rate - Pn[3 + i, 3 + i]) if Pn[3 + i, 3 + i] < c.p0_rate else 0.0
-        return _condition(q, (0.0, 0.0, 0.0), d, Pn)
+        return _condition(q, (0.0, 0.0, 0.0), wnd, Pn)
     n = int(math.ceil(dt / c.max_substep_s))
     h = dt / n
     tau = c.wind_tau_s
     l = c.l
     for _ in range(n):
-        a_d, vr = _drag(q, w, d, v_q, kd, l)
+        a_d, vr = _drag(q, w, wnd, v_q, kd, l)
         F = np.zeros((NX, NX))
         skew_into(F, 0, 0, w, 1.0)
         skew_into(F, 0, 3, q, -1.0)
@@ -278,15 +278,15 @@ def _propagate(q, w, d, P, s, v_q, kd, dt, mode, c):
                 P[3 + i, 3 + j] += qw * pij
         P[6, 6] += c.q_wind * h
         P[7, 7] += c.q_wind * h
-        k1q, k1w, k1d = _f(q, w, d, s, v_q, kd, l, tau)
-        k2q, k2w, k2d = _f(v.axpy(0.5 * h, k1q, q), v.axpy(0.5 * h, k1w, w), v.axpy(0.5 * h, k1d, d), s, v_q, kd, l, tau)
-        k3q, k3w, k3d = _f(v.axpy(0.5 * h, k2q, q), v.axpy(0.5 * h, k2w, w), v.axpy(0.5 * h, k2d, d), s, v_q, kd, l, tau)
-        k4q, k4w, k4d = _f(v.axpy(h, k3q, q), v.axpy(h, k3w, w), v.axpy(h, k3d, d), s, v_q, kd, l, tau)
+        k1q, k1w, k1n = _f(q, w, wnd, s, v_q, kd, l, tau)
+        k2q, k2w, k2n = _f(v.axpy(0.5 * h, k1q, q), v.axpy(0.5 * h, k1w, w), v.axpy(0.5 * h, k1n, wnd), s, v_q, kd, l, tau)
+        k3q, k3w, k3n = _f(v.axpy(0.5 * h, k2q, q), v.axpy(0.5 * h, k2w, w), v.axpy(0.5 * h, k2n, wnd), s, v_q, kd, l, tau)
+        k4q, k4w, k4n = _f(v.axpy(h, k3q, q), v.axpy(h, k3w, w), v.axpy(h, k3n, wnd), s, v_q, kd, l, tau)
         q = v.axpy(h / 6.0, v.add(v.add(k1q, k4q), v.scale(2.0, v.add(k2q, k3q))), q)
         w = v.axpy(h / 6.0, v.add(v.add(k1w, k4w), v.scale(2.0, v.add(k2w, k3w))), w)
-        d = v.axpy(h / 6.0, v.add(v.add(k1d, k4d), v.scale(2.0, v.add(k2d, k3d))), d)
-        q, w, d, P = _condition(q, w, d, P)
-    return q, w, d, P
+        wnd = v.axpy(h / 6.0, v.add(v.add(k1n, k4n), v.scale(2.0, v.add(k2n, k3n))), wnd)
+        q, w, wnd, P = _condition(q, w, wnd, P)
+    return q, w, wnd, P
 
 
 @njit
@@ -308,8 +308,8 @@ def est_init(c, t_s, inp, q0, w0):
         P[3 + i, 3 + i] = c.p0_rate
     P[6, 6] = c.p0_wind
     P[7, 7] = c.p0_wind
-    q, w, d, P = _condition(q0, w0, (0.0, 0.0, 0.0), P)
-    _write(hist, 0, t_s, inp.p_q, inp.v_q, _specific_force(inp, c), q, w, d, P)
+    q, w, wnd, P = _condition(q0, w0, (0.0, 0.0, 0.0), P)
+    _write(hist, 0, t_s, inp.p_q, inp.v_q, _specific_force(inp, c), q, w, wnd, P)
     return EstState(hist, 0, 1, TAUT, t_s, 0.0, 0, 0, 0, inp.m_hat_kg, v.axpy(-c.l, q, inp.p_q), c.l)
 
 
@@ -339,17 +339,17 @@ def est_predict(st, t_s, inp, c):
             hist[j, H_VQ + i] = v_q[i]
         return EstState(hist, j, st.count, st.mode, st.t_fix, st.nis, st.n_rej, st.n_acc, st.n_bad,
                         m_hat, st.p_fix, st.len_m)
-    q, w, d = _x_of(hist, j)
-    q, w, d, P = _propagate(q, w, d, _p_of(hist, j), s, v_q, _kd(m_hat, c), t_s - t0, st.mode, c)
+    q, w, wnd = _x_of(hist, j)
+    q, w, wnd, P = _propagate(q, w, wnd, _p_of(hist, j), s, v_q, _kd(m_hat, c), t_s - t0, st.mode, c)
     jn = (j + 1) % c.n_hist
-    _write(hist, jn, t_s, p_q, v_q, s, q, w, d, P)
+    _write(hist, jn, t_s, p_q, v_q, s, q, w, wnd, P)
     return EstState(hist, jn, min(st.count + 1, c.n_hist), st.mode, st.t_fix, st.nis, st.n_rej,
                     st.n_acc, st.n_bad, m_hat, st.p_fix, st.len_m)
 
 
 @njit
-def _kalman(q, w, d, P, z, hx, H, Rd, gate):
-    """Joseph-form EKF update; returns ``(q, w, d, P, nis_per_dof, accepted)``."""
+def _kalman(q, w, wnd, P, z, hx, H, Rd, gate):
+    """Joseph-form EKF update; returns ``(q, w, wnd, P, nis_per_dof, accepted)``."""
     m = z.shape[0]
     HP = matmul(H, P)
     S = matmul_t(HP, H)
@@ -357,7 +357,7 @@ def _kalman(q, w, d, P, z, hx, H, Rd, gate):
         S[i, i] += Rd[i]
     L, ok = cholesky(S)
     if not ok:
-        return q, w, d, P, math.inf, False
+        return q, w, wnd, P, math.inf, False
     nu = np.empty((m, 1))
     for i in range(m):
         nu[i, 0] = z[i] - hx[i]
@@ -367,7 +367,7 @@ def _kalman(q, w, d, P, z, hx, H, Rd, gate):
         nis += nu[i, 0] * sn[i, 0]
     nis = nis / m
     if not (nis <= gate):
-        return q, w, d, P, nis, False
+        return q, w, wnd, P, nis, False
     K = np.transpose(chol_solve(L, HP))  # P Hᵀ S⁻¹ (NX x m)
     dx = matmul(K, nu)
     ikh = -matmul(K, H)
@@ -382,9 +382,9 @@ def _kalman(q, w, d, P, z, hx, H, Rd, gate):
             Pn[i, j] += s
     q = (q[0] + dx[0, 0], q[1] + dx[1, 0], q[2] + dx[2, 0])
     w = (w[0] + dx[3, 0], w[1] + dx[4, 0], w[2] + dx[5, 0])
-    d = (d[0] + dx[6, 0], d[1] + dx[7, 0], d[2] + dx[8, 0])
-    q, w, d, Pn = _condition(q, w, d, Pn)
-    return q, w, d, Pn, nis, True
+    wnd = (wnd[0] + dx[6, 0], wnd[1] + dx[7, 0], wnd[2] + dx[8, 0])
+    q, w, wnd, Pn = _condition(q, w, wnd, Pn)
+    return q, w, wnd, Pn, nis, True
 
 
 @njit
@@ -463,7 +463,7 @@ def _observe(st, t_obs, kind, obs, c):
         k += 1
     if hist[j, H_T] > t_obs:  # older than the buffer
         return _count(st, st.mode, st.nis, 0, 0, 1)
-    q, w, d = _x_of(hist, j)
+    q, w, wnd = _x_of(hist, j)
     P = _p_of(hist, j)
     kd = _kd(st.m_hat, c)
     p_q, v_q = _vec_of(hist, j, H_PQ), _vec_of(hist, j, H_VQ)
@@ -473,7 +473,7 @@ def _observe(st, t_obs, kind, obs, c):
         a = tau / (hist[jn, H_T] - hist[j, H_T])
         p_q = v.axpy(a, v.sub(_vec_of(hist, jn, H_PQ), p_q), p_q)
         v_q = v.axpy(a, v.sub(_vec_of(hist, jn, H_VQ), v_q), v_q)
-        q, w, d, P = _propagate(q, w, d, P, _vec_of(hist, jn, H_S), _vec_of(hist, jn, H_VQ), kd, tau, st.mode, c)
+        q, w, wnd, P = _propagate(q, w, wnd, P, _vec_of(hist, jn, H_S), _vec_of(hist, jn, H_VQ), kd, tau, st.mode, c)
     mode, n_rej, n_acc, n_bad, t_fix, p_fix, len_m = st.mode, st.n_rej, st.n_acc, st.n_bad, st.t_fix, st.p_fix, st.len_m
     nis = 0.0
     accepted = False
@@ -485,38 +485,38 @@ def _observe(st, t_obs, kind, obs, c):
         slack_now = dist < c.l - margin
         if slack_now or mode == SLACK or n_rej + 1 >= c.n_reset and n_rej > 0:
             # slack, back to taut, or lost: the geometry of this fix (no gate)
-            q, w, d, P, len_m = _reinit(p_q, v_q, obs, has_vel, d, P, c)
+            q, w, wnd, P, len_m = _reinit(p_q, v_q, obs, has_vel, wnd, P, c)
             mode = SLACK if slack_now else TAUT
             len_m = min(len_m, c.l) if mode == SLACK else c.l
             accepted = True
         else:
             z, hx, H, Rd = _measure(kind, q, w, p_q, v_q, obs, c)
-            q, w, d, P, nis, accepted = _kalman(q, w, d, P, z, hx, H, Rd, c.gate)
+            q, w, wnd, P, nis, accepted = _kalman(q, w, wnd, P, z, hx, H, Rd, c.gate)
         if accepted:
             t_fix, p_fix = max(t_fix, t_obs), pl
     elif kind == K_DIR:
         if mode == TAUT:
             z, hx, H, Rd = _measure(kind, q, w, p_q, v_q, obs, c)
-            q, w, d, P, nis, accepted = _kalman(q, w, d, P, z, hx, H, Rd, c.gate)
+            q, w, wnd, P, nis, accepted = _kalman(q, w, wnd, P, z, hx, H, Rd, c.gate)
         else:
             accepted = True  # slack: the direction of a slack line says nothing of the load
     if not accepted:
         return EstState(hist, head, st.count, mode, t_fix, nis, n_rej + 1, n_acc, n_bad + 1, st.m_hat,
                         p_fix, len_m)
     if j == head:
-        _write(hist, head, t_obs, p_q, v_q, _vec_of(hist, head, H_S), q, w, d, P)
+        _write(hist, head, t_obs, p_q, v_q, _vec_of(hist, head, H_S), q, w, wnd, P)
     else:
-        q, w, d, P = _propagate(q, w, d, P, _vec_of(hist, jn, H_S), _vec_of(hist, jn, H_VQ), kd,
+        q, w, wnd, P = _propagate(q, w, wnd, P, _vec_of(hist, jn, H_S), _vec_of(hist, jn, H_VQ), kd,
                                 hist[jn, H_T] - t_obs, mode, c)
         _write(hist, jn, hist[jn, H_T], _vec_of(hist, jn, H_PQ), _vec_of(hist, jn, H_VQ),
-               _vec_of(hist, jn, H_S), q, w, d, P)
+               _vec_of(hist, jn, H_S), q, w, wnd, P)
         i = jn
         while i != head:
             i2 = (i + 1) % N
-            q, w, d, P = _propagate(q, w, d, P, _vec_of(hist, i2, H_S), _vec_of(hist, i2, H_VQ), kd,
+            q, w, wnd, P = _propagate(q, w, wnd, P, _vec_of(hist, i2, H_S), _vec_of(hist, i2, H_VQ), kd,
                                     hist[i2, H_T] - hist[i, H_T], mode, c)
             _write(hist, i2, hist[i2, H_T], _vec_of(hist, i2, H_PQ), _vec_of(hist, i2, H_VQ),
-                   _vec_of(hist, i2, H_S), q, w, d, P)
+                   _vec_of(hist, i2, H_S), q, w, wnd, P)
             i = i2
     return EstState(hist, head, st.count, mode, t_fix, nis, 0, n_acc + 1, n_bad, st.m_hat, p_fix, len_m)
 
@@ -557,10 +557,10 @@ def est_update_tension(st, t_s, tension_n, c):
 
 @njit
 def est_output(st, t_s, c):
-    """q, ω_c, p_l, v_l, p̈_l (eq 11 plus the load's external acceleration d) at the current
-    stamp, the health bits and the last NIS."""
+    """q, ω_c, p_l, v_l, p̈_l (eq 11 plus the drag's part normal to q) at the current stamp, the
+    health bits and the last NIS."""
     hist, j = st.hist, st.head
-    q, w, d = _x_of(hist, j)
+    q, w, wnd = _x_of(hist, j)
     p_q, v_q, s = _vec_of(hist, j, H_PQ), _vec_of(hist, j, H_VQ), _vec_of(hist, j, H_S)
     pa = hist[j, H_P] + hist[j, H_P + NX + 1] + hist[j, H_P + 2 * (NX + 1)]
     angle_std = math.sqrt(max(pa, 0.0))
@@ -584,7 +584,7 @@ def est_output(st, t_s, c):
     else:
         k = c.m_q * (v.dot(q, s) + c.l * w2) / (c.m_q + max(st.m_hat, 0.0))
     k = max(k, 0.0)  # the cable only pulls
-    a_d, _vr = _drag(q, w, d, v_q, _kd(st.m_hat, c), c.l)
+    a_d, _vr = _drag(q, w, wnd, v_q, _kd(st.m_hat, c), c.l)
     a_d = v.proj_perp(q, a_d)  # along q the drag changes the tension only
     a_l = (k * q[0] + a_d[0], k * q[1] + a_d[1], k * q[2] - c.g + a_d[2])
     return EstOutput(q, w, p_l, v_l, a_l, health, st.nis, angle_std)
