@@ -176,19 +176,45 @@ class Proc:
         return self.p.returncode
 
 
+#: a plant on a port of the kernel's pick is started this often at most (a fresh port each time)
+PLANT_PORT_TRIES = 3
+#: how long a starting plant may take to bind and serve (a cold compile cache: a minute or more) [s]
+PLANT_START_S = 180.0
+
+
 class PlantProcess(Proc):
     """``longline plant`` on a free (or given) loopback UDP port, with ``--stats`` (and a
     ``--tlog``): ``stats()`` reads its JSON counters once it has stopped."""
 
     def __init__(self, workdir: Path, clock: str = "realtime", extra: Sequence[str] = (), port: int | None = None,
                  tlog: bool = True, env: Mapping[str, str] | None = None):
-        self.port = port or free_udp_port()
-        self.url = f"udpin://127.0.0.1:{self.port}"
-        self.tlog = Path(workdir) / f"plant-{self.port}.tlog" if tlog else None
-        self.stats_path = Path(workdir) / f"plant-{self.port}.json"
+        for _ in range(PLANT_PORT_TRIES):
+            self._spawn(Path(workdir), clock, extra, port or free_udp_port(), tlog, env)
+            if port is not None or not self._lost_its_port():
+                return
+        # the last try stands: its log says why it exited
+
+    def _spawn(self, workdir: Path, clock: str, extra: Sequence[str], port: int, tlog: bool,
+               env: Mapping[str, str] | None) -> None:
+        self.port = port
+        self.url = f"udpin://127.0.0.1:{port}"
+        self.tlog = workdir / f"plant-{port}.tlog" if tlog else None
+        self.stats_path = workdir / f"plant-{port}.json"
         args = ["plant", "--mavlink", self.url, "--clock", clock, *(["--tlog", str(self.tlog)] if tlog else []),
                 "--stats", str(self.stats_path), *(extra or ())]
-        super().__init__("plant", longline_cmd(*args), Path(workdir) / f"plant-{self.port}.log", env=env)
+        super().__init__("plant", longline_cmd(*args), workdir / f"plant-{port}.log", env=env)
+
+    def _lost_its_port(self) -> bool:
+        """Whether it exited because another process bound its port between the kernel's pick and
+        the plant's bind (every client's ``udpout`` takes an ephemeral port too). Waits until it
+        serves or exits, at most ``PLANT_START_S``."""
+        t_end = time.monotonic() + PLANT_START_S
+        while self.alive() and "[plant] serving" not in self.text() and time.monotonic() < t_end:
+            time.sleep(0.05)
+        if self.alive() or "Address already in use" not in self.text():
+            return False
+        self.stop()
+        return True
 
     @property
     def stderr_path(self) -> Path:
@@ -376,7 +402,8 @@ class Rig:
             data["modes"] = dict(modes)
         cfg = self.tmp / f"plant-config-{self.port}.json"
         cfg.write_text(json.dumps(data))
-        self.plant = PlantProcess(self.tmp, clock, ["--config", str(cfg)], port=self.port)
+        self.plant = PlantProcess(self.tmp, clock, ["--config", str(cfg)])
+        self.port = self.plant.port  # a fresh one if the first was taken before the plant bound it
         return self.plant
 
     def start(self, name: str, longline_args: Sequence[str]) -> Proc:

@@ -1006,3 +1006,29 @@ def test_rearming_after_a_landing_is_not_undone_by_the_auto_disarm():
 
 
 pytestmark = pytest.mark.slow  # flies processes (tests/conftest.py: the quick subset is -m "not slow")
+
+
+def test_a_plant_whose_port_was_taken_before_it_bound_starts_again_on_a_fresh_one(tmp_path, monkeypatch):
+    """The harness picks a free port, and the plant binds it a second later: another process
+    (any client's ``udpout`` takes an ephemeral port) may bind it in between. The plant then exits
+    with EADDRINUSE, and ``PlantProcess`` starts it again on a fresh port instead of failing the test."""
+    from longline.tools import harness
+
+    taken = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    taken.bind(("127.0.0.1", 0))
+    picks = iter([taken.getsockname()[1]])
+    real = harness.free_udp_port
+    monkeypatch.setattr(harness, "free_udp_port", lambda: next(picks, None) or real())
+    p = None
+    try:
+        p = PlantProcess(tmp_path, "lockstep")
+        assert p.port != taken.getsockname()[1]
+        first = (tmp_path / f"plant-{taken.getsockname()[1]}.log").read_text()
+        assert "Address already in use" in first, first
+        assert p.alive() and "[plant] serving" in p.text(), p.text()
+        c = connect(p.port)
+        c.close()
+    finally:
+        taken.close()
+        if p is not None:
+            p.stop()
