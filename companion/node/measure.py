@@ -137,4 +137,4 @@ class LoadMeasurement:
             st = ce.est_update_load_fix(st, view.load_t_us / 1e6, ce.LoadFix(view.p_l, view.v_l, True), c)
         self.ekf = (c, st)
         out = ce.est_output(st, t_s, c)
-        return Measurement(out.p_l, out.v_l, out.q, out.w_c, view.quat, view.p_q, view.v_q, ten)
+        return Measurement(out.p_l, out.v_l, out.q, out.w_c, view.quat, view.p_q, view.v_q, ten, out.a_l)
