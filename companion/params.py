@@ -138,11 +138,16 @@ class RobustParams(Params):
     omega_rad_s: float = param(2.4, "rad/s", gt=0.0, le=50.0,
                                doc="load-loop natural frequency: k1 = m_s w^2, k2 = 2 zeta m_s w "
                                    "(m_s = max(m_hat, m_floor)); Routh bound w tau < zeta/(1+zeta^2) "
-                                   "with tau = filters.cable_ff_tau_s")
+                                   "with tau = robust.cable_ff_tau_s")
     damping: float = param(1.0, "-", gt=0.0, le=10.0, doc="zeta of the scheduled load loop")
     integral_time_s: float | None = param(3.0, "s", gt=0.0, le=1e4,
                                           doc="ki = k1 / T_i on the load position error (None: no integral)")
     mass_floor_kg: float = param(0.04, "kg", gt=0.0, le=10.0, doc="m_floor of the gain schedule")
+    cable_ff_tau_s: float = param(
+        0.2, "s", gt=0.0, le=1.0,
+        doc="the robust law's filter of dq_d/dt (eq 22) and d(omega_cd)/dt (eq 26) at m_hat >= "
+            "m_floor; a lighter estimate shortens it by (1 + zeta^2)/(1 + r zeta^2), r = m_floor/m_hat, "
+            "never below filters.cable_ff_tau_s, which keeps the Routh margin (docs/robust-control.md §2)")
     integral_max_tilt: float = param(0.5, "-", ge=0.0, le=2.0,
                                      doc="|horizontal integral| <= this x m_s g")
     integral_max_z_n: float = param(1.5, "N", ge=0.0, le=100.0,
@@ -193,11 +198,12 @@ def check_robust(c: "CompanionParams") -> None:
     """Routh-Hurwitz bound of the scheduled load loop (docs/robust-control.md §2):
     ``m s² (τ s + 1)² + k2 s + k1`` with ``k1 = m ω²``, ``k2 = 2 ζ m ω`` is Hurwitz iff
     ``ζ ω τ < 1`` and ``ω τ < ζ (1 - ζ ω τ)``, τ the cable feed-forward filter; ValueError if not."""
-    r, tau = c.robust, c.filters.cable_ff_tau_s
+    r = c.robust
+    tau = r.cable_ff_tau_s
     x = r.omega_rad_s * tau
     if not (r.damping * x < 1.0 and x < r.damping * (1.0 - r.damping * x)):
         raise ValueError(f"robust.omega_rad_s: {r.omega_rad_s:g} rad/s with damping {r.damping:g} and "
-                         f"filters.cable_ff_tau_s {tau:g} s leaves the load loop unstable "
+                         f"robust.cable_ff_tau_s {tau:g} s leaves the load loop unstable "
                          f"(Routh: omega tau < zeta (1 - zeta omega tau))")
 
 

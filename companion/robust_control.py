@@ -55,6 +55,8 @@ class RobustConst(NamedTuple):
     quad_mass_tau_s: float  # time constant of the quad-mass estimate (inf: off, the model's m_q)
     quad_mass_range: float  # the estimate stays within m_q (1 ± this)
     quad_accel_tau_s: float  # low-pass of the quad's d(v_q)/dt in the quad-mass estimate
+    cable_ff_tau_s: float  # τ of q̇_d and ω̇_cd at m̂ ≥ m_floor (§2)
+    cable_ff_tau_min_s: float  # ... and the shortest the schedule gives a lighter estimate
 
 
 class RobustState(NamedTuple):
@@ -75,7 +77,8 @@ class RobustState(NamedTuple):
 
 
 ROBUST_OFF = RobustConst(False, 2.4, 1.0, math.inf, 0.02, 0.5, 1.5, 0.6, 0.3, 0.9, math.inf,
-                         0.05, math.inf, 0.005, 0.03, 0.2, 1.0, 0.05, 0.05, 0.0, 0.0, math.inf, 0.0, 0.05)
+                         0.05, math.inf, 0.005, 0.03, 0.2, 1.0, 0.05, 0.05, 0.0, 0.0, math.inf, 0.0, 0.05,
+                         0.1, 0.1)
 
 
 @njit
@@ -101,6 +104,21 @@ def scheduled_gains(m_hat, rc):
     k2 = 2.0 * rc.zeta * m_s * rc.omega_rad_s
     ki = 0.0 if rc.integral_time_s == math.inf else k1 / rc.integral_time_s
     return k1, k2, ki
+
+
+@njit
+def cable_ff_tau(m_hat, m_floor, zeta, tau_max, tau_min):
+    """τ of the cable feed-forward filters (q̇_d, eq 22; ω̇_cd, eq 26) scheduled on the mass
+    estimate (docs/robust-control.md §2): ``tau_max`` at ``m̂ ≥ m_floor``; below, the gains are
+    ``m_floor``'s, ``r = m_floor/m̂ > 1``, and ``τ = tau_max (1 + ζ²)/(1 + r ζ²)`` keeps the
+    Routh condition ``ωτ (1 + r ζ²) < ζ`` as far inside as ``tau_max`` is at ``r = 1``; never
+    below ``tau_min`` (``RobustConst.cable_ff_tau_s``, ``cable_ff_tau_min_s``)."""
+    if m_hat >= m_floor:
+        return tau_max
+    if not m_hat > 0.0:  # no load seen (or NaN): the shortest
+        return tau_min
+    z2 = zeta * zeta
+    return max(tau_max * (1.0 + z2) / (1.0 + m_floor / m_hat * z2), tau_min)
 
 
 def routh_ok(m: float, tau: float, k1: float, k2: float, ki: float = 0.0) -> bool:
@@ -274,4 +292,4 @@ def robust_const(c, realistic: bool) -> RobustConst:
                        r.dt_max_s, r.dt_gap_s, r.landing_freeze_m,
                        0.0 if r.vertical_omega_rad_s is None else r.vertical_omega_rad_s,
                        inf if r.quad_mass_tau_s is None else r.quad_mass_tau_s, r.quad_mass_range,
-                       r.quad_accel_tau_s)
+                       r.quad_accel_tau_s, r.cable_ff_tau_s, min(c.filters.cable_ff_tau_s, r.cable_ff_tau_s))

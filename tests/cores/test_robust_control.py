@@ -11,7 +11,7 @@ import pytest
 
 from companion.controller import Measurement, companion_init, companion_step
 from companion.params import CompanionParams
-from companion.robust_control import quad_mass_step, routh_ok, scheduled_gains, vertical_body_force
+from companion.robust_control import cable_ff_tau, quad_mass_step, routh_ok, scheduled_gains, vertical_body_force
 from longline.records import columns as C
 from longline.records.summary import summarize
 from longline.sim.run import run
@@ -53,9 +53,33 @@ def test_scheduled_gains_are_inside_the_bound_at_every_mass(m):
     rc = c.robust
     assert rc.on
     k1, k2, ki = scheduled_gains(m, rc)
-    assert routh_ok(max(m, rc.m_floor_kg), c.cable_ff_tau_s, k1, k2, ki)
-    # an estimate twice the truth (a light load under the schedule's floor) is still stable
-    assert routh_ok(m, c.cable_ff_tau_s, k1, k2)
+    tau = cable_ff_tau(m, rc.m_floor_kg, rc.zeta, rc.cable_ff_tau_s, rc.cable_ff_tau_min_s)
+    assert routh_ok(m, tau, k1, k2, ki) and routh_ok(m, tau, k1, k2)
+    # under the floor the gains stay m_floor's and the filter shortens with m-hat: with the
+    # paper's filter (0.1 s) an estimate twice the truth is stable too; the schedule's filter at
+    # the floor (0.2 s) needs the estimate near the truth there (docs/robust-control.md §2)
+    assert routh_ok(m, rc.cable_ff_tau_min_s, *scheduled_gains(2.0 * m, rc)[:2])
+
+
+def test_the_cable_feed_forward_filter_is_scheduled_inside_the_routh_bound():
+    """§2: τ is robust.cable_ff_tau_s at m-hat >= m_floor; below it shrinks with (1+ζ²)/(1+rζ²),
+    r = m_floor/m-hat, so ωτ(1 + rζ²) stays where τ_max puts it at r = 1; never under the paper's
+    filter; no estimate (0, NaN) gives the shortest."""
+    rc = companion_const(_mission("paper-mass-realistic.yaml")).robust
+    w, z, mf = rc.omega_rad_s, rc.zeta, rc.m_floor_kg
+    assert (rc.cable_ff_tau_s, rc.cable_ff_tau_min_s) == (0.2, 0.1)
+
+    def tau(m):
+        return cable_ff_tau(m, mf, z, rc.cable_ff_tau_s, rc.cable_ff_tau_min_s)
+
+    assert tau(mf) == tau(0.3) == 0.2 and tau(0.0) == tau(math.nan) == 0.1 == tau(1e-4)
+    assert tau(0.02) == pytest.approx(0.2 * 2.0 / 3.0)
+    for m in (0.015, 0.02, 0.03, 0.039):  # down to the flyable floor (mission.schema)
+        r = mf / m
+        x = w * tau(m) * (1.0 + r * z * z) / z
+        assert x < 1.0 and (x == pytest.approx(w * 0.2 * (1.0 + z * z) / z) or tau(m) == 0.1)
+    r = mf / 0.011  # under the floor (0.0139 kg) the shortest filter no longer holds it
+    assert tau(0.011) == 0.1 and w * 0.1 * (1.0 + r * z * z) / z > 1.0
 
 
 def test_unstable_robust_tuning_is_refused():
