@@ -142,7 +142,7 @@ class RobustParams(Params):
     damping: float = param(1.0, "-", gt=0.0, le=10.0, doc="zeta of the scheduled load loop")
     integral_time_s: float | None = param(3.0, "s", gt=0.0, le=1e4,
                                           doc="ki = k1 / T_i on the load position error (None: no integral)")
-    mass_floor_kg: float = param(0.04, "kg", gt=0.0, le=10.0, doc="m_floor of the gain schedule")
+    mass_floor_kg: float = param(0.03, "kg", gt=0.0, le=10.0, doc="m_floor of the gain schedule")
     cable_ff_tau_s: float = param(
         0.2, "s", gt=0.0, le=1.0,
         doc="the robust law's filter of dq_d/dt (eq 22) and d(omega_cd)/dt (eq 26) at m_hat >= "

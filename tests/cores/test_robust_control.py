@@ -73,13 +73,12 @@ def test_the_cable_feed_forward_filter_is_scheduled_inside_the_routh_bound():
         return cable_ff_tau(m, mf, z, rc.cable_ff_tau_s, rc.cable_ff_tau_min_s)
 
     assert tau(mf) == tau(0.3) == 0.2 and tau(0.0) == tau(math.nan) == 0.1 == tau(1e-4)
-    assert tau(0.02) == pytest.approx(0.2 * 2.0 / 3.0)
-    for m in (0.015, 0.02, 0.03, 0.039):  # down to the flyable floor (mission.schema)
-        r = mf / m
-        x = w * tau(m) * (1.0 + r * z * z) / z
-        assert x < 1.0 and (x == pytest.approx(w * 0.2 * (1.0 + z * z) / z) or tau(m) == 0.1)
-    r = mf / 0.011  # under the floor (0.0139 kg) the shortest filter no longer holds it
-    assert tau(0.011) == 0.1 and w * 0.1 * (1.0 + r * z * z) / z > 1.0
+    assert tau(mf / 2.0) == pytest.approx(0.2 * 2.0 / 3.0)
+    for r in (1.02, 1.5, 2.0, 2.7, 3.0):  # m = m_floor / r, down to the flyable floor (mission.schema)
+        x = w * tau(mf / r) * (1.0 + r * z * z) / z
+        assert x < 1.0 and (x == pytest.approx(w * 0.2 * (1.0 + z * z) / z) or tau(mf / r) == 0.1)
+    r = 3.7  # under the flyable floor (r ~ 3.2) the shortest filter no longer holds it
+    assert tau(mf / r) == 0.1 and w * 0.1 * (1.0 + r * z * z) / z > 1.0
 
 
 def test_unstable_robust_tuning_is_refused():
