@@ -18,9 +18,9 @@ from companion.blend import BlendState, blend_init, blend_step
 from companion.ground_ops import GroundConst, GroundState
 from companion.load_control import (LoadConst, control_force, desired_cable, desired_mu, mass_rate, mass_update,
                                     with_quad_mass)
-from companion.robust_control import (RobustConst, RobustState, cable_ff_tau, clamp_dt, dob_step, integral_step, limit_mu,
-                                      quad_force_ff, quad_mass_step, release_step, robust_init, scheduled_gains,
-                                      tension_mass_rate, vertical_body_force)
+from companion.robust_control import (RobustConst, RobustState, cable_ff_tau, clamp_dt, dob_step, integral_step,
+                                      limit_mu, quad_force_ff, quad_mass_step, release_step, robust_init,
+                                      scheduled_gains, tension_mass_rate, vertical_body_force)
 from companion.setpoint import desired_rotation, thrust
 from longline.base import vec as v
 from longline.base.filters import (Deriv3, RotRate, deriv3_init, deriv3_step, lowpass_alpha, rotrate_init,
@@ -333,7 +333,7 @@ def robust_step(st, meas, dt_in, cc):
     q_d = desired_cable(mu_d, meas.q)  # eq (21)
     if cc.accel_from_reference:
         a = a_g
-    tau_ff = cable_ff_tau(st.m_hat, rc.m_floor_kg, rc.zeta, rc.cable_ff_tau_s, rc.cable_ff_tau_min_s)  # docs §2
+    tau_ff = cable_ff_tau(st.m_hat, rc.m_floor_kg, rc.zeta, rc.cable_ff_tau_s, rc.cable_ff_tau_min_s)  # §2
     qd0 = st.qd if not gap else deriv3_init(q_d)
     qd = deriv3_step(qd0, q_d, dt, tau_ff)
     w_cd = v.cross(q_d, qd.d)  # eq (22)
