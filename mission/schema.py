@@ -204,18 +204,16 @@ def min_flyable_mass(m: "Mission") -> tuple[float, str]:
         b = k2 * tau / 2.0
         return FLOOR_MARGIN * b, (f"the paper controller's stable region (Routh bound m > k2 tau/2 = "
                                   f"{k2:g} x {tau:g} s / 2 = {b:.4g} kg, +10 %)")
-    from companion.robust_control import cable_ff_tau, robust_const, routh_ok
+    from companion.robust_control import cable_ff_tau, robust_const, routh_ok, scheduled_gains
 
-    r = c.robust
     rc = robust_const(c, m.realistic)
-    ms = r.mass_floor_kg
-    k1, k2 = ms * r.omega_rad_s ** 2, 2.0 * r.damping * ms * r.omega_rad_s
-    ki = 0.0 if r.integral_time_s is None else k1 / r.integral_time_s
+    ms = rc.m_floor_kg
+    k1, k2, ki = scheduled_gains(ms, rc)  # the gains held at the floor
     lo, hi = 1e-6, ms  # routh_ok(ms) holds (check_robust); bisect the lightest stable mass
     for _ in range(40):
         mid = 0.5 * (lo + hi)
         # the estimate at the truth: the feed-forward filter is the schedule's for that mass
-        tau = cable_ff_tau(mid, ms, r.damping, rc.cable_ff_tau_s, rc.cable_ff_tau_min_s)
+        tau = cable_ff_tau(mid, ms, rc.zeta, rc.cable_ff_tau_s, rc.cable_ff_tau_min_s)
         lo, hi = (lo, mid) if routh_ok(mid, tau, k1, k2, ki) else (mid, hi)
     return FLOOR_MARGIN * hi, (f"the robust controller's gain schedule (gains held at mass_floor_kg "
                                f"{ms:g} kg; Routh-Hurwitz stable down to {hi:.4g} kg, +10 %)")
