@@ -159,7 +159,7 @@ def test_lift_off_needs_the_height_for_liftoff_confirm_s():
 
     m = load_mission(EXAMPLES / "robustness.yaml")
     gc = companion_const(m).ground
-    assert gc.liftoff_confirm_s == 0.15 and gc.liftoff_detect_m == 0.01
+    assert gc.liftoff_confirm_s == 0.15 and gc.liftoff_detect_m == 0.04
     l, dt = m.vehicle.cable_length_m, 0.004
     st = go.GroundState((0.0, 0.0, l), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0, 0.0, 0.0, (0.0, 0.0, 0.0))
 
@@ -172,18 +172,21 @@ def test_lift_off_needs_the_height_for_liftoff_confirm_s():
                 break
         return st, loc
 
-    st, loc = step(st, 0.02, 25)  # a noisy fix held 0.1 s (a 10 Hz source) ...
+    st, loc = step(st, 0.03, 50)  # under liftoff_detect for 0.2 s: still lifting
+    assert loc == go.LT and st.calm_s == 0.0
+    st, loc = step(st, 0.05, 25)  # a noisy fix held 0.1 s (a 10 Hz source) ...
     assert loc == go.LT
     st, loc = step(st, 0.0)  # ... and the next one back on the ground: still lifting
     assert loc == go.LT and st.calm_s == 0.0
-    st, loc = step(st, 0.02, 40)  # above for 0.16 s: lift-off
+    st, loc = step(st, 0.05, 40)  # above for 0.16 s: lift-off
     assert loc == 1
 
 
 def test_a_noisy_slow_fix_no_longer_starts_the_load_law_on_a_resting_load():
     """The robustness grid's point 6 (10 Hz, 1 cm, 50 ms load fixes through the EKF): with
     ``liftoff_confirm_s`` 0 a fix 2 cm up (2 sigma) started LO while the load still rested; at
-    0.15 s (robustness.yaml) LO starts on a load in the air."""
+    0.15 s (robustness.yaml) LO starts on a load in the air (both with the 1 cm
+    ``liftoff_detect_m`` of then)."""
     from longline.tools import robustness as R
 
     base = load_mission(EXAMPLES / "robustness.yaml")
@@ -193,9 +196,34 @@ def test_a_noisy_slow_fix_no_longer_starts_the_load_law_on_a_resting_load():
     for confirm in (0.0, 0.15):
         d = R.mission_of(base, p, "robust").model_dump(by_alias=False)
         d.pop("schema_", None)
-        d["companion"]["ground"]["liftoff_confirm_s"] = confirm
+        d["companion"]["ground"].update(liftoff_confirm_s=confirm, liftoff_detect_m=0.01)
         r = sim.run(parse_mission(d, "p6"))
         i1 = int(np.argmax(r.log[:, C["location"]] == 1))
         lifted[confirm] = (r.log[i1, C["load_on_ground"]], r.log[i1, C["load_z_m"]])
     assert lifted[0.0][0] == 1.0  # LO on a resting load
     assert lifted[0.15][0] == 0.0 and lifted[0.15][1] > 0.0
+
+
+def test_the_lift_off_height_keeps_the_ekf_from_lifting_a_resting_load():
+    """Session 15: with the 1 cm ``liftoff_detect_m`` the EKF's load height (10 Hz, 1 cm, 50 ms
+    fixes) stayed above it for 0.15 s while the load rested in 15 of the 80 lift-offs of the seed-5
+    grid; point 58 (0.135 kg, 1.8 m/s wind) is one: LO started on a resting load, the desired tilt
+    jumped to 57 deg and the quad turned over. At 4 cm (robustness.yaml: 4 sigma of the fix) LO
+    starts on a load in the air and the attitude error stays small."""
+    from longline.tools import robustness as R
+
+    base = load_mission(EXAMPLES / "robustness.yaml")
+    assert base.companion.ground.liftoff_detect_m == 0.04
+    p = R.points("default", 80, 5)[58]
+    at_lo = {}
+    for detect in (0.01, 0.04):
+        d = R.mission_of(base, p, "robust").model_dump(by_alias=False)
+        d.pop("schema_", None)
+        d["companion"]["ground"]["liftoff_detect_m"] = detect
+        r = sim.run(parse_mission(d, "p58"))
+        log = r.log
+        i1 = int(np.argmax(log[:, C["location"]] == 1))
+        j = int(np.searchsorted(log[:, C["t_s"]], log[i1, C["t_s"]] + 0.3))
+        at_lo[detect] = (log[i1:j, C["load_on_ground"]].mean(), log[i1:j, C["psi_r"]].max())
+    assert at_lo[0.01][0] > 0.9 and at_lo[0.01][1] > 1.0  # LO on a resting load, the attitude lost
+    assert at_lo[0.04][0] == 0.0 and at_lo[0.04][1] < 0.2
