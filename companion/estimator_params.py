@@ -61,10 +61,10 @@ class CableEstimatorParams(Params):
     angle_noise_rad: float = param(1e-3, "rad/sqrt(s)", ge=0.0, le=1.0, doc="random walk on q")
     initial_angle_std_rad: float = param(0.3, "rad", gt=0.0, le=3.0, doc="initial std of q")
     initial_rate_std_rad_s: float = param(1.0, "rad/s", gt=0.0, le=100.0, doc="initial std of ω_c")
-    gate_nis: float = param(5.0, "1", gt=0.0, le=1e6,
+    gate_nis: float = param(15.0, "1", gt=0.0, le=1e6,
                             doc="an observation whose innovation squared per degree of freedom "
                                 "exceeds this is rejected (5: ~0.2 % of good 3-D fixes)")
-    reset_after_rejections: int = param(5, "1", ge=1, le=1000,
+    reset_after_rejections: int = param(3, "1", ge=1, le=1000,
                                         doc="consecutive rejections after which the next fix "
                                             "re-initialises the filter from its geometry")
     slack_margin_m: float = param(0.05, "m", ge=0.0, le=10.0,

@@ -65,15 +65,18 @@ def test_replay_meets_the_issue_targets(name):
 def test_latency_compensation_beats_none():
     """5 mm fixes (with 2 cm the smoothing dominates and 50 ms hardly matter: docs/estimator.md).
     The 6-state filter, whose model is exact on the paper plant: the load-acceleration state of
-    the default filter takes up part of an uncompensated delay as a bias, which hides the effect."""
+    the default filter takes up part of an uncompensated delay as a bias, which hides the effect.
+    At 50 ms the uncompensated angle and position errors are 1.6 x the compensated ones (0.39
+    against 0.24 deg); with the tighter gate of before session 15 (NIS 5) the gate also threw away
+    63 of its late fixes and the ratio looked like 3 x. At 100 ms compensation wins 5-9 x."""
     tr, dt, ratio, m = trajectory("paper-mass.yaml")
     fix = {"position_noise_std_m": 0.005}
-    for lat in (FIX_LATENCY_S, 0.1):
+    for lat, factor in ((FIX_LATENCY_S, 0.7), (0.1, 0.25)):
         on = replay(tr, const_for(m, ratio, dt, load_fix=fix, load_drag=False), ratio, 10.0, lat, 0.005, seed=1)
         off = replay(tr, const_for(m, ratio, dt, load_fix=fix, compensate_latency=False, load_drag=False),
                      ratio, 10.0, lat, 0.005, seed=1)
         for key in ("angle_rmse_deg", "load_vel_rmse_m_s", "cable_rate_rmse_rad_s", "load_pos_rmse_m"):
-            assert on[key] < 0.5 * off[key], (lat, key, on[key], off[key])
+            assert on[key] < factor * off[key], (lat, key, on[key], off[key])
 
 
 def _steady_drag_run(c, theta_rad, t_end_s=20.0):
