@@ -63,7 +63,8 @@ class CableEstimatorParams(Params):
     initial_rate_std_rad_s: float = param(1.0, "rad/s", gt=0.0, le=100.0, doc="initial std of ω_c")
     gate_nis: float = param(15.0, "1", gt=0.0, le=1e6,
                             doc="an observation whose innovation squared per degree of freedom "
-                                "exceeds this is rejected (5: ~0.2 % of good 3-D fixes)")
+                                "exceeds this is rejected (15: a fix ~6.7 sigma off; 5 refused every "
+                                "fix of a light load swinging out at a windy lift-off: docs/estimator.md)")
     reset_after_rejections: int = param(3, "1", ge=1, le=1000,
                                         doc="consecutive rejections after which the next fix "
                                             "re-initialises the filter from its geometry")
