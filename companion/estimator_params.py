@@ -66,8 +66,9 @@ class CableEstimatorParams(Params):
                                 "exceeds this is rejected (15: a fix ~6.7 sigma off; 5 refused every "
                                 "fix of a light load swinging out at a windy lift-off: docs/estimator.md)")
     reset_after_rejections: int = param(3, "1", ge=1, le=1000,
-                                        doc="consecutive rejections after which the next fix "
-                                            "re-initialises the filter from its geometry")
+                                        doc="consecutive gated rejections after which the next fix "
+                                            "re-initialises the filter from its geometry (a "
+                                            "non-finite frame does not count)")
     slack_margin_m: float = param(0.05, "m", ge=0.0, le=10.0,
                                   doc="a fix closer than l - max(margin, 4 std) to the quad: slack")
     fix_timeout_s: float = param(0.5, "s", gt=0.0, le=60.0, doc="no accepted fix for longer: health STALE")

@@ -22,7 +22,7 @@ companion:
     k3: 8.0
     k4: 6.0
   ground:
-    liftoff_confirm_s: 0.15   # lift-off only once the load stayed 1 cm up for 0.15 s: with the sweep's
+    liftoff_confirm_s: 0.15   # lift-off only once the load stayed up for 0.15 s: with the sweep's
                               # 10 Hz, 1 cm fixes a single noisy fix (2 sigma) started the load law on a
                               # load still on the ground (docs/robust-control.md "Session 8")
     liftoff_detect_m: 0.04    # ... and only 4 cm up (4 sigma of those fixes): at 1 cm the EKF saw a resting
