@@ -440,12 +440,11 @@ def _reinit(p_q, v_q, obs, has_vel, wind, P_old, c):
 
 
 @njit
-def _count(st, mode, nis, d_rej, d_acc, d_bad):
-    """``st`` with a new mode and NIS and its counters advanced (a gated rejection: ``d_rej = 1``;
-    a non-finite or impossible frame is refused, ``d_bad``, without counting towards
-    ``reset_after_rejections``: it says nothing of whether the filter has lost the load)."""
-    n_rej = st.n_rej + 1 if d_rej > 0 else st.n_rej
-    return EstState(st.hist, st.head, st.count, mode, st.t_fix, nis, n_rej, st.n_acc + d_acc,
+def _count(st, mode, nis, d_acc, d_bad):
+    """``st`` with a new mode and NIS and its counters advanced. A non-finite or impossible frame
+    is refused (``d_bad``) without counting towards ``reset_after_rejections``: it says nothing of
+    whether the filter has lost the load (only a gated fix, in ``_observe``, counts)."""
+    return EstState(st.hist, st.head, st.count, mode, st.t_fix, nis, st.n_rej, st.n_acc + d_acc,
                     st.n_bad + d_bad, st.m_hat, st.p_fix, st.len_m)
 
 
@@ -455,7 +454,7 @@ def _observe(st, t_obs, kind, obs, c):
     hist, head, N = st.hist, st.head, c.n_hist
     for i in range(obs.shape[0]):
         if not math.isfinite(obs[i]):
-            return _count(st, st.mode, math.inf, 0, 0, 1)  # refused, but no sign of a lost filter
+            return _count(st, st.mode, math.inf, 0, 1)
     t_now = hist[head, H_T]
     if not math.isfinite(t_obs) or not c.compensate or t_obs > t_now:
         t_obs = t_now
@@ -464,7 +463,7 @@ def _observe(st, t_obs, kind, obs, c):
         j = (j - 1) % N
         k += 1
     if hist[j, H_T] > t_obs:  # older than the buffer
-        return _count(st, st.mode, st.nis, 0, 0, 1)
+        return _count(st, st.mode, st.nis, 0, 1)
     q, w, wnd = _x_of(hist, j)
     P = _p_of(hist, j)
     kd = _kd(st.m_hat, c)
@@ -540,7 +539,7 @@ def est_update_cable_dir(st, t_s, q_obs, c):
     into the world frame by the caller) stamped ``t_s``."""
     n = v.norm(q_obs)
     if not (n > 0.5 and n < 2.0):
-        return _count(st, st.mode, math.inf, 0, 0, 1)  # refused, but no sign of a lost filter
+        return _count(st, st.mode, math.inf, 0, 1)
     u = v.scale(1.0 / n, q_obs)
     return _observe(st, t_s, K_DIR, np.array([u[0], u[1], u[2]]), c)
 
@@ -551,10 +550,10 @@ def est_update_tension(st, t_s, tension_n, c):
     suspended, covariance inflated); above it a slack estimator waits for the next fix to
     re-initialise (it is taut again only when a fix's geometry says so)."""
     if not math.isfinite(tension_n):
-        return _count(st, st.mode, math.inf, 0, 0, 1)  # refused, but no sign of a lost filter
+        return _count(st, st.mode, math.inf, 0, 1)
     if tension_n < c.slack_tension_n:
-        return _count(st, SLACK, st.nis, 0, 1, 0)
-    return _count(st, st.mode, st.nis, 0, 1, 0)
+        return _count(st, SLACK, st.nis, 1, 0)
+    return _count(st, st.mode, st.nis, 1, 0)
 
 
 @njit
