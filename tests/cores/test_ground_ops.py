@@ -182,6 +182,18 @@ def test_lift_off_needs_the_height_for_liftoff_confirm_s():
     assert loc == 1
 
 
+def _fly_to_lift_off(base, p, **ground):
+    """Fly robustness grid point ``p`` by ``robust`` with ``companion.ground`` overrides: the log and
+    the row at which LO (1) starts."""
+    from longline.tools import robustness as R
+
+    d = R.mission_of(base, p, "robust").model_dump(by_alias=False)
+    d.pop("schema_", None)
+    d["companion"]["ground"].update(ground)
+    log = sim.run(parse_mission(d, d["name"])).log
+    return log, int(np.argmax(log[:, C["location"]] == 1))
+
+
 def test_a_noisy_slow_fix_no_longer_starts_the_load_law_on_a_resting_load():
     """The robustness grid's point 6 (10 Hz, 1 cm, 50 ms load fixes through the EKF): with
     ``liftoff_confirm_s`` 0 a fix 2 cm up (2 sigma) started LO while the load still rested; at
@@ -194,12 +206,8 @@ def test_a_noisy_slow_fix_no_longer_starts_the_load_law_on_a_resting_load():
     p = R.points()[6]
     lifted = {}
     for confirm in (0.0, 0.15):
-        d = R.mission_of(base, p, "robust").model_dump(by_alias=False)
-        d.pop("schema_", None)
-        d["companion"]["ground"].update(liftoff_confirm_s=confirm, liftoff_detect_m=0.01)
-        r = sim.run(parse_mission(d, "p6"))
-        i1 = int(np.argmax(r.log[:, C["location"]] == 1))
-        lifted[confirm] = (r.log[i1, C["load_on_ground"]], r.log[i1, C["load_z_m"]])
+        log, i1 = _fly_to_lift_off(base, p, liftoff_confirm_s=confirm, liftoff_detect_m=0.01)
+        lifted[confirm] = (log[i1, C["load_on_ground"]], log[i1, C["load_z_m"]])
     assert lifted[0.0][0] == 1.0  # LO on a resting load
     assert lifted[0.15][0] == 0.0 and lifted[0.15][1] > 0.0
 
@@ -217,12 +225,7 @@ def test_the_lift_off_height_keeps_the_ekf_from_lifting_a_resting_load():
     p = R.points("default", 80, 5)[58]
     at_lo = {}
     for detect in (0.01, 0.04):
-        d = R.mission_of(base, p, "robust").model_dump(by_alias=False)
-        d.pop("schema_", None)
-        d["companion"]["ground"]["liftoff_detect_m"] = detect
-        r = sim.run(parse_mission(d, "p58"))
-        log = r.log
-        i1 = int(np.argmax(log[:, C["location"]] == 1))
+        log, i1 = _fly_to_lift_off(base, p, liftoff_detect_m=detect)
         j = int(np.searchsorted(log[:, C["t_s"]], log[i1, C["t_s"]] + 0.3))
         at_lo[detect] = (log[i1:j, C["load_on_ground"]].mean(), log[i1:j, C["psi_r"]].max())
     assert at_lo[0.01][0] > 0.9 and at_lo[0.01][1] > 1.0  # LO on a resting load, the attitude lost
