@@ -27,6 +27,8 @@ companion:
                               # load still on the ground (docs/robust-control.md "Session 8")
     liftoff_detect_m: 0.04    # ... and only 4 cm up (4 sigma of those fixes): at 1 cm the EKF saw a resting
                               # load lifted in 15 of 80 lift-offs (docs/robust-control.md "Session 15")
+    settle_time_s: 0.3        # set down 0.3 s after the load reached the touchdown height: in 1 s a load held
+                              # 3 cm up drifted 5-9 cm before it rested (docs/robust-control.md "Session 16")
 plant:
   model: realistic
   wind:

@@ -182,15 +182,21 @@ def test_lift_off_needs_the_height_for_liftoff_confirm_s():
     assert loc == 1
 
 
-def _fly_to_lift_off(base, p, **ground):
-    """Fly robustness grid point ``p`` by ``robust`` with ``companion.ground`` overrides: the log and
-    the row at which LO (1) starts."""
+def _fly_point(base, p, **ground):
+    """Fly robustness grid point ``p`` by ``robust`` with ``companion.ground`` overrides: the
+    mission and its log."""
     from longline.tools import robustness as R
 
     d = R.mission_of(base, p, "robust").model_dump(by_alias=False)
     d.pop("schema_", None)
     d["companion"]["ground"].update(ground)
-    log = sim.run(parse_mission(d, d["name"])).log
+    m = parse_mission(d, d["name"])
+    return m, sim.run(m).log
+
+
+def _fly_to_lift_off(base, p, **ground):
+    """``_fly_point``'s log and the row at which LO (1) starts."""
+    log = _fly_point(base, p, **ground)[1]
     return log, int(np.argmax(log[:, C["location"]] == 1))
 
 
@@ -230,3 +236,25 @@ def test_the_lift_off_height_keeps_the_ekf_from_lifting_a_resting_load():
         at_lo[detect] = (log[i1:j, C["load_on_ground"]].mean(), log[i1:j, C["psi_r"]].max())
     assert at_lo[0.01][0] > 0.9 and at_lo[0.01][1] > 1.0  # LO on a resting load, the attitude lost
     assert at_lo[0.04][0] == 0.0 and at_lo[0.04][1] < 0.2
+
+
+def test_a_short_settle_sets_the_load_down_where_it_touched():
+    """Session 16: in 8 FA-HLZ the load hangs at the touchdown height (3 cm) until the set-down;
+    over the default 1 s it drifted 5-9 cm on a fifth of the seed-5 grid's landings. Point 20
+    (field fixes through the EKF) reaches 8 1 cm from the landing point, drifts 9 cm and misses
+    it; with robustness.yaml's 0.3 s it drifts 4 cm and rests within 5 cm of the point."""
+    from longline.tools import robustness as R
+
+    base = load_mission(EXAMPLES / "robustness.yaml")
+    assert base.companion.ground.settle_time_s == 0.3
+    p = R.points("default", 80, 5)[20]
+    drift, miss = {}, {}
+    for settle in (1.0, 0.3):
+        m, log = _fly_point(base, p, settle_time_s=settle)
+        i8 = int(np.argmax(log[:, C["location"]] == 8))
+        xy = [C["load_x_m"], C["load_y_m"]]
+        drift[settle] = float(np.hypot(*(log[-1, xy] - log[i8, xy])))
+        miss[settle] = float(np.hypot(log[-1, C["load_x_m"]] - m.landing_point.x_m,
+                                      log[-1, C["load_y_m"]] - m.landing_point.y_m))
+    assert drift[1.0] > 0.08 and miss[1.0] > R.SUCCESS_CALM_M
+    assert drift[0.3] < 0.5 * drift[1.0] and miss[0.3] < R.SUCCESS_CALM_M
