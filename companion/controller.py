@@ -19,8 +19,9 @@ from companion.ground_ops import GroundConst, GroundState
 from companion.load_control import (LoadConst, control_force, desired_cable, desired_mu, mass_rate, mass_update,
                                     with_quad_mass)
 from companion.robust_control import (RobustConst, RobustState, cable_ff_tau, clamp_dt, dob_step, integral_step,
-                                      limit_mu, quad_force_ff, quad_mass_step, release_step, robust_init,
-                                      scheduled_gains, tension_mass_rate, vertical_body_force)
+                                      light_load, light_offset_step, limit_mu, quad_force_ff, quad_mass_step,
+                                      release_step, robust_init, scheduled_gains, tension_mass_rate,
+                                      vertical_body_force)
 from companion.setpoint import desired_rotation, thrust
 from longline.base import vec as v
 from longline.base.filters import (Deriv3, RotRate, deriv3_init, deriv3_step, lowpass_alpha, rotrate_init,
@@ -264,6 +265,17 @@ def _virtual_load(meas, l):
 
 
 @njit
+def _quad_loop_start(meas, ref, gnd, i_acc, l):
+    """The switch to the quad-only loop (a full release, docs §7; the light-load mode, §9): the
+    quad's reference starts where the quad is, through offsets from the load reference + ``l`` e3
+    that decay with ``switch_tau`` (no force step); the loop's integral starts at ``i_acc``.
+    Returns ``(off_p, off_v, gnd)``."""
+    off_p = v.sub(meas.p_q, (ref.p[0], ref.p[1], ref.p[2] + l))
+    off_v = v.sub(meas.v_q, ref.v)
+    return off_p, off_v, go.GroundState(gnd.p_ref, gnd.v_ref, gnd.goal, gnd.leg, gnd.f_ramp, gnd.calm_s, i_acc)
+
+
+@njit
 def _with_rb(st, rb):
     return CompanionState(st.auto, st.m_hat, st.accel, st.qd, st.wcd, st.rd, st.gnd, st.blend,
                           st.t_loc, rb)
@@ -299,7 +311,7 @@ def robust_step(st, meas, dt_in, cc):
                                      lc.m_q, lc.g, rc)
         new, sp, dg = _ground_step(st, meas, dt, cc, m_q_hat)
         rb2 = RobustState(rb.i_f, rb.d_hat, deriv3_init(meas.v_l), rb.m_peak, 0.0, rb.released, rb.t_rel + dt,
-                          rb.off_p, rb.off_v, n_gaps, rb.n_limited, m_q_hat, acc_q, sp.thrust_n)
+                          rb.off_p, rb.off_v, n_gaps, rb.n_limited, m_q_hat, acc_q, sp.thrust_n, rb.light, rb.i_l)
         return _with_rb(new, rb2), sp, dg
     m_q_hat = quad_mass_step(rb.m_q_hat, rb.f_prev, meas.quat, meas.tension_n, meas.q, acc_q.d, dt, lc.m_q,
                              lc.g, rc)
@@ -339,16 +351,27 @@ def robust_step(st, meas, dt_in, cc):
     w_cd = v.cross(q_d, qd.d)  # eq (22)
     wcd = deriv3_step(st.wcd if not gap else deriv3_init(w_cd), w_cd, dt, tau_ff)
     released, t_rel, off_p, off_v = rb.released, rb.t_rel, rb.off_p, rb.off_v
+    light, i_l = rb.light, rb.i_l
     near_ground = auto.loc >= am.L_R0F and h_m <= rc.landing_freeze_m  # landing: the load at the ground
-    if released:  # quad-only loop towards the virtual load's reference + l e3 (docs §6)
+    if (not released and not light and auto.loc <= am.FA_HLZ
+            and light_load(st.m_hat, meas.tension_n, meas.q, auto.loc == am.LO, lc.g, rc)):
+        light = True  # the light-load mode (docs §9)
+        t_rel = 0.0
+        off_p, off_v, gnd = _quad_loop_start(meas, ref, gnd, v.scale(1.0 / m_q_hat, rb.i_f), lc.l)
+        i_l = (0.0, 0.0, 0.0)
+    if released or light:  # quad-only loop towards the (virtual) load's reference + l e3 (docs §6, §9)
         t_rel = t_rel + dt
         decay = math.exp(-t_rel / rc.switch_tau_s)
-        p_r = v.add((ref.p[0], ref.p[1], ref.p[2] + lc.l), v.scale(decay, off_p))
+        if light:  # the load's horizontal error moves the quad's reference: a slow outer loop
+            i_l = light_offset_step(i_l, e_p, dt, lc.l, rc)
+        p_r = v.add(v.add((ref.p[0], ref.p[1], ref.p[2] + lc.l), v.scale(decay, off_p)), i_l)
         v_r = v.add(ref.v, v.scale(decay, v.axpy(-1.0 / rc.switch_tau_s, off_p, off_v)))
         i_acc = go._integrate(gnd.i_acc, v.sub(meas.p_q, p_r), dt, cc.ground)
         gnd = go.GroundState(gnd.p_ref, gnd.v_ref, gnd.goal, gnd.leg, gnd.f_ramp, gnd.calm_s, i_acc)
         u = quad_force_ff(meas.p_q, meas.v_q, p_r, v_r, ref.a, i_acc, m_q_hat, lc.g, cc.ground.kp,
                           cc.ground.kd, cc.ground.max_tilt_rad)
+        if light:  # the load's weight (and vertical inertia) fed forward: the cable carries it
+            u = (u[0], u[1], u[2] + st.m_hat * a_g[2])
         q_d = (0.0, 0.0, 1.0)
     else:
         u = control_force(meas.q, meas.w_c, a, mu_d, q_d, w_cd, wcd.d, lq).u
@@ -379,25 +402,27 @@ def robust_step(st, meas, dt_in, cc):
     if not (frozen or released or pending):
         d_hat = dob_step(d_hat, meas.tension_n, meas.q, a_l_g, st.m_hat, dt, lc.g, rc)
     i_f = rb.i_f
-    if not (frozen or limited or sat != 0 or released or pending):
+    if not (frozen or limited or sat != 0 or released or pending or light):
         i_f = integral_step(i_f, e_p, ki, dt, st.m_hat, lc.g, rc)
     m_peak = max(rb.m_peak, m_new) if airborne else rb.m_peak
     low_s = rb.low_s
     if not released:
-        tmp = RobustState(i_f, d_hat, acc_f, m_peak, low_s, False, 0.0, off_p, off_v, n_gaps, 0, m_q_hat, acc_q, f)
+        tmp = RobustState(i_f, d_hat, acc_f, m_peak, low_s, False, 0.0, off_p, off_v, n_gaps, 0, m_q_hat, acc_q, f,
+                          light, i_l)
         # not in lift-off (a slow source's tension is still the ground's) nor touching down
         flying = airborne and not _ground_loc(auto.loc) and auto.loc != am.LO and not touching
         low_s, now = release_step(tmp, m_new, meas.tension_n, flying, dt, rc)
-        if now:  # switch: the quad reference starts where the quad is (no force step)
+        if now:
             released = True
             t_rel = 0.0
-            off_p = v.sub(meas.p_q, (ref.p[0], ref.p[1], ref.p[2] + lc.l))
-            off_v = v.sub(meas.v_q, ref.v)
-            gnd = go.GroundState(gnd.p_ref, gnd.v_ref, gnd.goal, gnd.leg, gnd.f_ramp, gnd.calm_s,
-                                 v.scale(1.0 / m_q_hat, i_f))
+            # (in the light-load mode the quad loop already runs: its integral is kept)
+            off_p, off_v, gnd = _quad_loop_start(meas, ref, gnd, gnd.i_acc if light else v.scale(1.0 / m_q_hat, i_f),
+                                                 lc.l)
+            light = False
+            i_l = (0.0, 0.0, 0.0)
             m_new = 0.0
             d_hat = (0.0, 0.0, 0.0)
     rb2 = RobustState(i_f, d_hat, acc_f, m_peak, low_s, released, t_rel, off_p, off_v, n_gaps,
-                      rb.n_limited + (1 if limited else 0), m_q_hat, acc_q, f)
+                      rb.n_limited + (1 if limited else 0), m_q_hat, acc_q, f, light, i_l)
     new = CompanionState(auto, m_new, accel, qd, wcd, rd, gnd, blend, t_loc, rb2)
     return new, Setpoint(quat_d, rd.w, f), Diagnostics(ref, q_d, u, e_p, e_v, st.m_hat, frozen)

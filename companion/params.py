@@ -192,6 +192,14 @@ class RobustParams(Params):
                                    doc="the quad-mass estimate stays within quad_mass_kg x (1 +/- this)")
     quad_accel_tau_s: float = param(0.05, "s", gt=0.0, le=1.0,
                                     doc="low-pass of the quad's acceleration d(v_q)/dt in that estimate")
+    light_mass_kg: float | None = param(
+        0.05, "kg", gt=0.0, le=10.0,
+        doc="light-load mode below this load mass (m-hat; in LO also the measured T q_z / g): the quad "
+            "is flown by the position loop of a full release, with the load's weight fed forward and "
+            "its horizontal error as a slow outer loop (docs/robust-control.md section 9); None: never")
+    light_gain_1_s: float = param(0.5, "1/s", gt=0.0, le=10.0,
+                                  doc="gain of that outer loop: the quad reference moves against the "
+                                      "load's horizontal error at this rate per metre")
 
 
 def check_robust(c: "CompanionParams") -> None:

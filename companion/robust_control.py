@@ -17,6 +17,9 @@ geometric law of eqs (17)-(35):
   ``vertical_omega_rad_s``): eq (35)'s feedback alone is soft for a light load under a heavy quad.
 - ``release_step`` / ``quad_force_ff``: detection of a full release (estimate and tension near
   zero) and a quad-only position loop that takes over without a step in the force.
+- ``light_load`` / ``light_offset_step``: the light-load mode (docs §9): below ``light_mass``
+  the same quad-only loop flies, with the load's weight fed forward and its horizontal error as
+  a slow outer loop on the quad's reference.
 """
 
 from __future__ import annotations
@@ -57,6 +60,8 @@ class RobustConst(NamedTuple):
     quad_accel_tau_s: float  # low-pass of the quad's d(v_q)/dt in the quad-mass estimate
     cable_ff_tau_s: float  # τ of q̇_d and ω̇_cd at m̂ ≥ m_floor (§2)
     cable_ff_tau_min_s: float  # ... and the shortest the schedule gives a lighter estimate
+    light_mass_kg: float  # light-load mode below this load mass (0: never)
+    light_gain_1_s: float  # its outer loop: the load's horizontal error moves the quad reference
 
 
 class RobustState(NamedTuple):
@@ -74,17 +79,20 @@ class RobustState(NamedTuple):
     m_q_hat: float  # estimated quad mass [kg] (the model's m_q while the estimate is off)
     acc_q: Deriv3  # filtered d(v_q)/dt for it
     f_prev: float  # thrust sent at the previous step [N]
+    light: bool = False  # light-load mode: the quad flown, the load's error as a slow outer loop
+    i_l: Vec3 = (0.0, 0.0, 0.0)  # its horizontal offset of the quad reference [m]
 
 
 ROBUST_OFF = RobustConst(False, 2.4, 1.0, math.inf, 0.02, 0.5, 1.5, 0.6, 0.3, 0.9, math.inf,
                          0.05, math.inf, 0.005, 0.03, 0.2, 1.0, 0.05, 0.05, 0.0, 0.0, math.inf, 0.0, 0.05,
-                         0.1, 0.1)
+                         0.1, 0.1, 0.0, 0.5)
 
 
 @njit
 def robust_init(v_l, v_q, m_hat0, m_q):
     z = (0.0, 0.0, 0.0)
-    return RobustState(z, z, Deriv3(v_l, z), m_hat0, 0.0, False, 0.0, z, z, 0, 0, m_q, Deriv3(v_q, z), 0.0)
+    return RobustState(z, z, Deriv3(v_l, z), m_hat0, 0.0, False, 0.0, z, z, 0, 0, m_q, Deriv3(v_q, z), 0.0,
+                       False, z)
 
 
 @njit
@@ -271,6 +279,34 @@ def quad_force_ff(p_q, v_q, p_ref, v_ref, a_ref, i_acc, m_q, g, kp, kd, max_tilt
     return (f[0], f[1], fz)
 
 
+@njit
+def light_load(m_hat, tension_n, q, lifting, g, rc):
+    """Whether the light-load mode starts (docs §9): the load's mass is below ``light_mass``.
+
+    The mass is m̂; in LO (``lifting``), where m̂ is still the first guess from the lifting force
+    (it was at 0-40 % of the truth on a third of the grid's lift-offs), the larger of m̂ and the
+    measured ``T q_z / g`` when a tension is measured (T/W was 0.97-1.05 at a lift-off)."""
+    if rc.light_mass_kg <= 0.0:
+        return False
+    m = m_hat
+    if lifting and math.isfinite(tension_n):
+        m = max(m, tension_n * max(q[2], 0.0) / g)
+    return m < rc.light_mass_kg
+
+
+@njit
+def light_offset_step(i_l, e_p, dt, l, rc):
+    """The light-load mode's outer loop (docs §9): ``i̇_l = -k_l e_p,xy`` moves the quad's
+    reference against the load's horizontal error (the load hangs downwind by the lean its drag
+    gives the cable; this puts it back on its reference), bounded to the cable length ``l``."""
+    k = rc.light_gain_1_s
+    i = (i_l[0] - k * e_p[0] * dt, i_l[1] - k * e_p[1] * dt, 0.0)
+    n = math.hypot(i[0], i[1])
+    if n > l:
+        return (i[0] * l / n, i[1] * l / n, 0.0)
+    return i
+
+
 def robust_const(c, realistic: bool) -> RobustConst:
     """The compiled constants from ``CompanionParams`` ``c``; ``controller: None`` means robust
     exactly for the realistic plant. Raises ValueError (Routh bound) for an unstable tuning."""
@@ -292,4 +328,5 @@ def robust_const(c, realistic: bool) -> RobustConst:
                        r.dt_max_s, r.dt_gap_s, r.landing_freeze_m,
                        0.0 if r.vertical_omega_rad_s is None else r.vertical_omega_rad_s,
                        inf if r.quad_mass_tau_s is None else r.quad_mass_tau_s, r.quad_mass_range,
-                       r.quad_accel_tau_s, r.cable_ff_tau_s, min(c.filters.cable_ff_tau_s, r.cable_ff_tau_s))
+                       r.quad_accel_tau_s, r.cable_ff_tau_s, min(c.filters.cable_ff_tau_s, r.cable_ff_tau_s),
+                       0.0 if r.light_mass_kg is None else r.light_mass_kg, r.light_gain_1_s)

@@ -182,21 +182,22 @@ def test_lift_off_needs_the_height_for_liftoff_confirm_s():
     assert loc == 1
 
 
-def _fly_point(base, p, **ground):
-    """Fly robustness grid point ``p`` by ``robust`` with ``companion.ground`` overrides: the
-    mission and its log."""
+def _fly_point(base, p, robust=None, **ground):
+    """Fly robustness grid point ``p`` by ``robust`` with ``companion.ground`` (and
+    ``companion.robust``) overrides: the mission and its flight record."""
     from longline.tools import robustness as R
 
     d = R.mission_of(base, p, "robust").model_dump(by_alias=False)
     d.pop("schema_", None)
     d["companion"]["ground"].update(ground)
+    d["companion"]["robust"].update(robust or {})
     m = parse_mission(d, d["name"])
-    return m, sim.run(m).log
+    return m, sim.run(m)
 
 
-def _fly_to_lift_off(base, p, **ground):
+def _fly_to_lift_off(base, p, robust=None, **ground):
     """``_fly_point``'s log and the row at which LO (1) starts."""
-    log = _fly_point(base, p, **ground)[1]
+    log = _fly_point(base, p, robust, **ground)[1].log
     return log, int(np.argmax(log[:, C["location"]] == 1))
 
 
@@ -222,20 +223,23 @@ def test_the_lift_off_height_keeps_the_ekf_from_lifting_a_resting_load():
     """Session 15: with the 1 cm ``liftoff_detect_m`` the EKF's load height (10 Hz, 1 cm, 50 ms
     fixes) stayed above it for 0.15 s while the load rested in 15 of the 80 lift-offs of the seed-5
     grid; point 58 (0.135 kg, 1.8 m/s wind) is one: LO started on a resting load, the desired tilt
-    jumped to 57 deg and the quad turned over. At 4 cm (robustness.yaml: 4 sigma of the fix) LO
-    starts on a load in the air and the attitude error stays small."""
+    jumped to 57 deg and the quad turned over (the load law's: the light-load mode off). At 4 cm
+    (robustness.yaml: 4 sigma of the fix) LO starts on a load in the air and the attitude error
+    stays small. Session 16: with the light-load mode (the default) the resting load's low tension
+    at 1 cm starts it, and the quad keeps its attitude even on the resting load."""
     from longline.tools import robustness as R
 
     base = load_mission(EXAMPLES / "robustness.yaml")
     assert base.companion.ground.liftoff_detect_m == 0.04
     p = R.points("default", 80, 5)[58]
     at_lo = {}
-    for detect in (0.01, 0.04):
-        log, i1 = _fly_to_lift_off(base, p, liftoff_detect_m=detect)
+    for detect, light in ((0.01, None), (0.04, None), (0.01, 0.05)):
+        log, i1 = _fly_to_lift_off(base, p, {"light_mass_kg": light}, liftoff_detect_m=detect)
         j = int(np.searchsorted(log[:, C["t_s"]], log[i1, C["t_s"]] + 0.3))
-        at_lo[detect] = (log[i1:j, C["load_on_ground"]].mean(), log[i1:j, C["psi_r"]].max())
-    assert at_lo[0.01][0] > 0.9 and at_lo[0.01][1] > 1.0  # LO on a resting load, the attitude lost
-    assert at_lo[0.04][0] == 0.0 and at_lo[0.04][1] < 0.2
+        at_lo[detect, light] = (log[i1:j, C["load_on_ground"]].mean(), log[i1:j, C["psi_r"]].max())
+    assert at_lo[0.01, None][0] > 0.9 and at_lo[0.01, None][1] > 1.0  # LO on a resting load, the attitude lost
+    assert at_lo[0.04, None][0] == 0.0 and at_lo[0.04, None][1] < 0.2
+    assert at_lo[0.01, 0.05][0] > 0.9 and at_lo[0.01, 0.05][1] < 0.2  # resting, but the light-load mode flies
 
 
 def test_a_short_settle_sets_the_load_down_where_it_touched():
@@ -250,7 +254,8 @@ def test_a_short_settle_sets_the_load_down_where_it_touched():
     p = R.points("default", 80, 5)[20]
     drift, miss = {}, {}
     for settle in (1.0, 0.3):
-        m, log = _fly_point(base, p, settle_time_s=settle)
+        m, r = _fly_point(base, p, settle_time_s=settle)
+        log = r.log
         i8 = int(np.argmax(log[:, C["location"]] == 8))
         xy = [C["load_x_m"], C["load_y_m"]]
         drift[settle] = float(np.hypot(*(log[-1, xy] - log[i8, xy])))
@@ -258,3 +263,20 @@ def test_a_short_settle_sets_the_load_down_where_it_touched():
                                       log[-1, C["load_y_m"]] - m.landing_point.y_m))
     assert drift[1.0] > 0.08 and miss[1.0] > R.SUCCESS_CALM_M
     assert drift[0.3] < 0.5 * drift[1.0] and miss[0.3] < R.SUCCESS_CALM_M
+
+
+def test_the_light_load_mode_flies_a_light_load_in_wind():
+    """Session 16 (docs/robust-control.md §9): point 32 of the seed-5 grid, 0.025 kg in 3.7 m/s of
+    wind. The load law turns the quad over after the lift-off (its cable direction follows the
+    EKF's noise at a 0.25 N weight); the light-load mode flies the quad and lands the load."""
+    from longline.tools import robustness as R
+
+    base = load_mission(EXAMPLES / "robustness.yaml")
+    assert base.companion.robust.light_mass_kg == 0.05
+    p = R.points("default", 80, 5)[32]
+    assert p.values["load_mass_kg"] < 0.03 and p.values["wind_m_s"] > 3.5
+    ok = {}
+    for light in (None, 0.05):
+        m, r = _fly_point(base, p, {"light_mass_kg": light})
+        ok[light] = R.success(summarize(r), m)
+    assert ok == {None: False, 0.05: True}

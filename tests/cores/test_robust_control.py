@@ -123,17 +123,17 @@ def test_light_loads_stay_stable(mass, events):
     assert s["landing_error_m"] < 0.05
 
 
-@pytest.mark.xfail(reason="issue 12, open: on the paper plant (no tension) a 0.02 kg load's estimate stays near "
-                          "0.01 kg and the robust loop diverges at ~5 s (m-hat hits its 1 kg bound); today the "
-                          "full-release detector (m-hat under release_mass, no tension) takes that for a "
-                          "release and the quad-only loop lands, which masks it (session 4)", strict=False)
 def test_light_loads_on_the_paper_plant_stay_stable():
     """No tension on the paper plant, and no full release allowed there: a light load flies to the
-    end under the robust law, and nothing takes its estimate's transient for a release."""
+    end under the robust law, and nothing takes its estimate's transient for a release. Until
+    session 16 this failed (xfail): the load law's estimate of a 0.02 kg load stayed near 0.01 kg
+    and ran to 0 at the end. The light-load mode (§9: m-hat below 0.05 kg) flies the quad, and
+    the estimate ends near 0.011 kg; the load lands within 3 mm."""
     r, s = _fly(_mission("paper-mass.yaml", companion__controller="robust", vehicle__load_mass_kg=0.02,
                          events=[]))
     assert s["status"] == "completed" and s["stable"] and s["max_psi_q"] < 0.01, s
     assert s["full_release"] is None and np.all(r.log[:, COL["mass_est_kg"]][-100:] > 0.01)
+    assert s["landing_error_m"] < 0.02
 
 
 def test_quad_mass_estimate_converges_and_holds_where_it_cannot_see():
@@ -162,11 +162,13 @@ def test_quad_mass_estimate_converges_and_holds_where_it_cannot_see():
 def test_a_light_load_under_a_mismatched_quad_flies_with_the_quad_mass_estimate(k):
     """The lift-off of a 0.05 kg load under a quad 20 % off its model (docs/robust-control.md
     §5b, "Session 13"): with the model's mass the load law cannot carry the weight it misses and
-    the flight leaves the stable envelope; with the estimate it is stable and lands."""
+    the flight leaves the stable envelope; with the estimate it is stable and lands. The load law's
+    own (the light-load mode off: with it, §9, the quad loop's integral absorbs the mismatch too)."""
     def fly(tau):
         return _fly(_mission("paper-mass-realistic.yaml", vehicle__load_mass_kg=0.05,
                              vehicle__quad_mass_kg=0.42 * k, events=[],
-                             companion__robust__quad_mass_tau_s=tau))[1]
+                             companion__robust__quad_mass_tau_s=tau,
+                             companion__robust__light_mass_kg=None))[1]
     s = fly(1.0)
     assert s["status"] == "completed" and s["stable"] and s["landing_error_m"] < 0.02, s
     assert s["max_load_pos_err_m"] < 0.6 and s["rotors_within_limits"]
