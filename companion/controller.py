@@ -288,7 +288,9 @@ def robust_step(st, meas, dt_in, cc):
     ``dt_in`` is the real elapsed time since the previous step: the automaton advances by it
     (the mission clock is real time); integrators and filters step at most ``dt_max``; a period
     longer than ``dt_gap`` re-primes the derivative filters (no spike from a stale difference)
-    and is counted in ``rb.n_gaps``.
+    and is counted in ``rb.n_gaps``. After a full release (docs §7), and in the light-load mode
+    (§9), a quad-only position loop flies instead of the load law; both start through
+    ``_quad_loop_start``.
     """
     rc, lc = cc.robust, cc.load
     rb = st.rb

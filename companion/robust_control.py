@@ -79,8 +79,8 @@ class RobustState(NamedTuple):
     m_q_hat: float  # estimated quad mass [kg] (the model's m_q while the estimate is off)
     acc_q: Deriv3  # filtered d(v_q)/dt for it
     f_prev: float  # thrust sent at the previous step [N]
-    light: bool = False  # light-load mode: the quad flown, the load's error as a slow outer loop
-    i_l: Vec3 = (0.0, 0.0, 0.0)  # its horizontal offset of the quad reference [m]
+    light: bool  # light-load mode (§9): the quad flown, the load's error as a slow outer loop
+    i_l: Vec3  # its horizontal offset of the quad reference [m]
 
 
 ROBUST_OFF = RobustConst(False, 2.4, 1.0, math.inf, 0.02, 0.5, 1.5, 0.6, 0.3, 0.9, math.inf,

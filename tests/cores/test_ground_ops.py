@@ -254,13 +254,12 @@ def test_a_short_settle_sets_the_load_down_where_it_touched():
     p = R.points("default", 80, 5)[20]
     drift, miss = {}, {}
     for settle in (1.0, 0.3):
-        m, r = _fly_point(base, p, settle_time_s=settle)
+        r = _fly_point(base, p, settle_time_s=settle)[1]
         log = r.log
         i8 = int(np.argmax(log[:, C["location"]] == 8))
         xy = [C["load_x_m"], C["load_y_m"]]
         drift[settle] = float(np.hypot(*(log[-1, xy] - log[i8, xy])))
-        miss[settle] = float(np.hypot(log[-1, C["load_x_m"]] - m.landing_point.x_m,
-                                      log[-1, C["load_y_m"]] - m.landing_point.y_m))
+        miss[settle] = summarize(r)["landing_error_m"]
     assert drift[1.0] > 0.08 and miss[1.0] > R.SUCCESS_CALM_M
     assert drift[0.3] < 0.5 * drift[1.0] and miss[0.3] < R.SUCCESS_CALM_M
 
