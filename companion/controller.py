@@ -20,7 +20,7 @@ from companion.load_control import (LoadConst, control_force, desired_cable, des
                                     with_quad_mass)
 from companion.robust_control import (RobustConst, RobustState, cable_ff_tau, clamp_dt, dob_step, integral_step,
                                       light_load, light_offset_step, limit_mu, quad_force_ff, quad_mass_step,
-                                      release_step, robust_init, scheduled_gains, tension_mass_rate,
+                                      quad_dob_step, release_step, robust_init, scheduled_gains, tension_mass_rate,
                                       vertical_body_force)
 from companion.setpoint import desired_rotation, thrust
 from longline.base import vec as v
@@ -307,16 +307,23 @@ def robust_step(st, meas, dt_in, cc):
             h = cc.traj.t
             meas = Measurement((meas.p_q[0] + off * h[0], meas.p_q[1] + off * h[1], meas.p_l[2]), meas.v_l,
                                meas.q, meas.w_c, meas.quat, meas.p_q, meas.v_q, meas.tension_n, meas.a_l)
-        m_q_hat = rb.m_q_hat
+        m_q_hat, d_q = rb.m_q_hat, rb.d_q
         if st.auto.loc == go.LT:  # hovering over the load on a taut cable: the quad's weight is seen
             m_q_hat = quad_mass_step(m_q_hat, rb.f_prev, meas.quat, meas.tension_n, meas.q, acc_q.d, dt,
                                      lc.m_q, lc.g, rc)
+            if not gap:
+                d_q = quad_dob_step(d_q, rb.f_prev, meas.quat, meas.tension_n, meas.q, acc_q.d, m_q_hat, dt,
+                                    lc.g, rc)
         new, sp, dg = _ground_step(st, meas, dt, cc, m_q_hat)
         rb2 = RobustState(rb.i_f, rb.d_hat, deriv3_init(meas.v_l), rb.m_peak, 0.0, rb.released, rb.t_rel + dt,
-                          rb.off_p, rb.off_v, n_gaps, rb.n_limited, m_q_hat, acc_q, sp.thrust_n, rb.light, rb.i_l)
+                          rb.off_p, rb.off_v, n_gaps, rb.n_limited, m_q_hat, acc_q, sp.thrust_n, rb.light, rb.i_l,
+                          d_q)
         return _with_rb(new, rb2), sp, dg
     m_q_hat = quad_mass_step(rb.m_q_hat, rb.f_prev, meas.quat, meas.tension_n, meas.q, acc_q.d, dt, lc.m_q,
                              lc.g, rc)
+    d_q = rb.d_q
+    if not gap:  # the quad's drag (§10)
+        d_q = quad_dob_step(d_q, rb.f_prev, meas.quat, meas.tension_n, meas.q, acc_q.d, m_q_hat, dt, lc.g, rc)
     lq = with_quad_mass(lc, m_q_hat)  # the law's m_q (eqs 17, 26, 32): the estimate (§5b)
     s_m, h_m = _along_track(meas.p_l, cc.traj)
     dt_auto = min(dt_in, 1.0) if dt_in > 1e-6 else 1e-6  # the mission clock (NaN: a tick)
@@ -379,6 +386,7 @@ def robust_step(st, meas, dt_in, cc):
         u = control_force(meas.q, meas.w_c, a, mu_d, q_d, w_cd, wcd.d, lq).u
         if not near_ground:  # not on a load touching down (its height error would pull the cable)
             u = (u[0], u[1], u[2] + vertical_body_force(e_p[2], e_v[2], m_q_hat, lc.g, rc))
+    u = (u[0] - d_q[0], u[1] - d_q[1], u[2])  # the quad's own drag cancelled (§10)
     r_d = desired_rotation(u, cc.traj.t)
     quat_d = v.mat_to_quat(r_d)
     rd = rotrate_step(st.rd, quat_d, dt, cc.attitude_ff_tau_s)  # eq (29)
@@ -410,7 +418,7 @@ def robust_step(st, meas, dt_in, cc):
     low_s = rb.low_s
     if not released:
         tmp = RobustState(i_f, d_hat, acc_f, m_peak, low_s, False, 0.0, off_p, off_v, n_gaps, 0, m_q_hat, acc_q, f,
-                          light, i_l)
+                          light, i_l, d_q)
         # not in lift-off (a slow source's tension is still the ground's) nor touching down
         flying = airborne and not _ground_loc(auto.loc) and auto.loc != am.LO and not touching
         low_s, now = release_step(tmp, m_new, meas.tension_n, flying, dt, rc)
@@ -425,6 +433,6 @@ def robust_step(st, meas, dt_in, cc):
             m_new = 0.0
             d_hat = (0.0, 0.0, 0.0)
     rb2 = RobustState(i_f, d_hat, acc_f, m_peak, low_s, released, t_rel, off_p, off_v, n_gaps,
-                      rb.n_limited + (1 if limited else 0), m_q_hat, acc_q, f, light, i_l)
+                      rb.n_limited + (1 if limited else 0), m_q_hat, acc_q, f, light, i_l, d_q)
     new = CompanionState(auto, m_new, accel, qd, wcd, rd, gnd, blend, t_loc, rb2)
     return new, Setpoint(quat_d, rd.w, f), Diagnostics(ref, q_d, u, e_p, e_v, st.m_hat, frozen)

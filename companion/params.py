@@ -164,6 +164,13 @@ class RobustParams(Params):
     dob_tau_s: float | None = param(0.1, "s", gt=0.0, le=100.0,
                                     doc="disturbance observer on the load, d = m_hat a - T q "
                                         "(horizontal, needs the tension; None: off)")
+    quad_dob_tau_s: float | None = param(
+        0.3, "s", gt=0.0, le=100.0,
+        doc="disturbance observer on the quad (horizontal): d_q = m_q (a_q + g e3) - f R e3 + T q, "
+            "low-passed with this, subtracted from the quad's force u (its drag in gusts; needs the "
+            "tension; docs/robust-control.md section 10); None: off")
+    quad_dob_max_frac: float = param(0.3, "-", ge=0.0, le=1.0,
+                                     doc="|d_q| <= this x m_q g")
     release_mass_kg: float = param(0.006, "kg", gt=0.0, le=10.0, doc="full release: m_hat below this ...")
     release_tension_n: float = param(0.05, "N", gt=0.0, le=100.0, doc="... and the tension below this ...")
     release_time_s: float = param(0.3, "s", gt=0.0, le=10.0,

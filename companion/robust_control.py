@@ -62,6 +62,8 @@ class RobustConst(NamedTuple):
     cable_ff_tau_min_s: float  # ... and the shortest the schedule gives a lighter estimate
     light_mass_kg: float  # light-load mode below this load mass (0: never)
     light_gain_1_s: float  # its outer loop: the load's horizontal error moves the quad reference
+    quad_dob_tau_s: float  # time constant of the quad's disturbance observer (inf: off)
+    quad_dob_max_frac: float  # |d_q| ≤ frac · m_q g
 
 
 class RobustState(NamedTuple):
@@ -81,18 +83,19 @@ class RobustState(NamedTuple):
     f_prev: float  # thrust sent at the previous step [N]
     light: bool  # light-load mode (§9): the quad flown, the load's error as a slow outer loop
     i_l: Vec3  # its horizontal offset of the quad reference [m]
+    d_q: Vec3  # estimated external (drag) force on the quad [N], horizontal
 
 
 ROBUST_OFF = RobustConst(False, 2.4, 1.0, math.inf, 0.02, 0.5, 1.5, 0.6, 0.3, 0.9, math.inf,
                          0.05, math.inf, 0.005, 0.03, 0.2, 1.0, 0.05, 0.05, 0.0, 0.0, math.inf, 0.0, 0.05,
-                         0.1, 0.1, 0.0, 0.5)
+                         0.1, 0.1, 0.0, 0.5, math.inf, 0.3)
 
 
 @njit
 def robust_init(v_l, v_q, m_hat0, m_q):
     z = (0.0, 0.0, 0.0)
     return RobustState(z, z, Deriv3(v_l, z), m_hat0, 0.0, False, 0.0, z, z, 0, 0, m_q, Deriv3(v_q, z), 0.0,
-                       False, z)
+                       False, z, z)
 
 
 @njit
@@ -229,6 +232,35 @@ def dob_step(d_hat, tension_n, q, a_l_g, m_hat, dt, g, rc):
 
 
 @njit
+def quad_dob_step(d_q, f_n, quat, tension_n, q, acc_q, m_q, dt, g, rc):
+    """Disturbance observer on the quad (horizontal, docs/robust-control.md §10): eq (6)'s quad
+    with an external force, ``m_q (a_q + g e3) = f R e3 - T q + d_q``, gives
+    ``d_q = m_q a_q - (f R e3 - T q)`` (horizontal part), low-passed with ``quad_dob_tau`` and
+    bounded by ``quad_dob_max_frac · m_q g``. ``f``: the thrust sent at the previous step; ``R``:
+    the measured attitude; ``a_q``: the derivative of the measured ``v_q`` through the low-pass
+    ``quad_accel_tau``. The applied force is not put through that low-pass: the difference then
+    carries ``≈ -quad_accel_tau · d/dt (f R e3)`` too, a lead on the quad's force once subtracted
+    from ``u`` (matching the filters measured worse: docs §10). Unchanged when no tension is
+    measured or the observer is off."""
+    if rc.quad_dob_tau_s == math.inf or not math.isfinite(tension_n):
+        return d_q
+    r = v.quat_to_mat(quat)
+    t = max(tension_n, 0.0)
+    rx = m_q * acc_q[0] - f_n * r[2] + t * q[0]  # r[2], r[5]: (R e3)_x, (R e3)_y
+    ry = m_q * acc_q[1] - f_n * r[5] + t * q[1]
+    if not (math.isfinite(rx) and math.isfinite(ry)):
+        return d_q
+    al = 1.0 - math.exp(-dt / rc.quad_dob_tau_s)
+    x = d_q[0] + al * (rx - d_q[0])
+    y = d_q[1] + al * (ry - d_q[1])
+    h_max = rc.quad_dob_max_frac * m_q * g
+    h = math.hypot(x, y)
+    if h > h_max:
+        x, y = x * h_max / h, y * h_max / h
+    return (x, y, 0.0)
+
+
+@njit
 def quad_mass_step(m_q_hat, f_n, quat, tension_n, q, acc_q, dt, m_q_model, g, rc):
     """The quad's mass from its vertical force balance (docs/robust-control.md §5b):
     ``m_q (a_q,z + g) = f (R e3)_z - T q_z`` (eq 6's quad, drag neglected vertically) gives
@@ -329,4 +361,5 @@ def robust_const(c, realistic: bool) -> RobustConst:
                        0.0 if r.vertical_omega_rad_s is None else r.vertical_omega_rad_s,
                        inf if r.quad_mass_tau_s is None else r.quad_mass_tau_s, r.quad_mass_range,
                        r.quad_accel_tau_s, r.cable_ff_tau_s, min(c.filters.cable_ff_tau_s, r.cable_ff_tau_s),
-                       0.0 if r.light_mass_kg is None else r.light_mass_kg, r.light_gain_1_s)
+                       0.0 if r.light_mass_kg is None else r.light_mass_kg, r.light_gain_1_s,
+                       inf if r.quad_dob_tau_s is None else r.quad_dob_tau_s, r.quad_dob_max_frac)

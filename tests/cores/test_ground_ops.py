@@ -246,7 +246,10 @@ def test_a_short_settle_sets_the_load_down_where_it_touched():
     """Session 16: in 8 FA-HLZ the load hangs at the touchdown height (3 cm) until the set-down;
     over the default 1 s it drifted 5-9 cm on a fifth of the seed-5 grid's landings. Point 20
     (field fixes through the EKF) reaches 8 1 cm from the landing point, drifts 9 cm and misses
-    it; with robustness.yaml's 0.3 s it drifts 4 cm and rests within 5 cm of the point."""
+    it; with robustness.yaml's 0.3 s it drifts 4 cm and rests within 5 cm of the point. Flown
+    as measured then, without the quad's disturbance observer (§10, session 17): with it the
+    hovering load drifts less (8 cm at 1 s, 5 cm at 0.3 s, on this point) and the grid no longer
+    tells 1 s from 0.3 s (217 / 219 of 240)."""
     from longline.tools import robustness as R
 
     base = load_mission(EXAMPLES / "robustness.yaml")
@@ -254,7 +257,7 @@ def test_a_short_settle_sets_the_load_down_where_it_touched():
     p = R.points("default", 80, 5)[20]
     drift, miss = {}, {}
     for settle in (1.0, 0.3):
-        r = _fly_point(base, p, settle_time_s=settle)[1]
+        r = _fly_point(base, p, {"quad_dob_tau_s": None}, settle_time_s=settle)[1]
         log = r.log
         i8 = int(np.argmax(log[:, C["location"]] == 8))
         xy = [C["load_x_m"], C["load_y_m"]]

@@ -11,7 +11,8 @@ import pytest
 
 from companion.controller import Measurement, companion_init, companion_step
 from companion.params import CompanionParams
-from companion.robust_control import cable_ff_tau, quad_mass_step, routh_ok, scheduled_gains, vertical_body_force
+from companion.robust_control import (cable_ff_tau, quad_dob_step, quad_mass_step, routh_ok, scheduled_gains,
+                                      vertical_body_force)
 from longline.records import columns as C
 from longline.records.summary import summarize
 from longline.sim.run import run
@@ -174,6 +175,53 @@ def test_a_light_load_under_a_mismatched_quad_flies_with_the_quad_mass_estimate(
     assert s["max_load_pos_err_m"] < 0.6 and s["rotors_within_limits"]
     off = fly(None)
     assert not off["stable"] and off["max_load_pos_err_m"] > 2.0 * s["max_load_pos_err_m"], off
+
+
+def test_the_quad_dob_reads_the_quads_drag_bounded_and_only_with_a_tension():
+    """§10: a quad hovering in a steady 0.3 N drag along +y under a cable tilted 10° along x, tilted
+    so that its thrust balances both: the observer reads the drag, not the cable's pull; without a
+    tension it stays put; a drag larger than its bound is clipped."""
+    rc = companion_const(_mission("robustness.yaml")).robust
+    m_q, g, dt = 1.5, 9.81, 0.004
+    th = math.radians(10.0)
+    q = (math.sin(th), 0.0, math.cos(th))
+    tension = 0.1 * g / math.cos(th)
+
+    def hover(drag_y):  # thrust vector = m_q g e3 + T q - d (a_q = 0)
+        f_vec = (tension * q[0], tension * q[1] - drag_y, m_q * g + tension * q[2])
+        f = math.sqrt(sum(x * x for x in f_vec))
+        b = tuple(x / f for x in f_vec)  # R e3; the rotation that carries e3 to b
+        ang = math.acos(b[2])
+        ax = (-b[1], b[0], 0.0)
+        n = math.hypot(ax[0], ax[1])
+        quat = (math.cos(ang / 2), ax[0] / n * math.sin(ang / 2), ax[1] / n * math.sin(ang / 2), 0.0)
+        d = (0.0, 0.0, 0.0)
+        for _ in range(int(3.0 / dt)):
+            d = quad_dob_step(d, f, quat, tension, q, (0.0, 0.0, 0.0), m_q, dt, g, rc)
+        return d, f, quat
+
+    d, f, quat = hover(0.3)
+    assert d[0] == pytest.approx(0.0, abs=1e-6) and d[1] == pytest.approx(0.3, abs=1e-3) and d[2] == 0.0
+    assert quad_dob_step((0.0, 0.0, 0.0), f, quat, math.nan, q, (0.0, 0.0, 0.0), m_q, dt, g, rc) == (0.0, 0.0, 0.0)
+    big, _, _ = hover(10.0)
+    assert math.hypot(big[0], big[1]) == pytest.approx(rc.quad_dob_max_frac * m_q * g)
+
+
+def test_the_quad_dob_halves_the_gust_error_in_cruise():
+    """§10: cruise at 2 m/s in 5 m/s of wind with σ 1 m/s gusts (robustness.yaml, its precise
+    tracker): the load's error over locations 3 and 5 is mostly the gusts' drag on the quad. With
+    the quad's disturbance observer its RMSE meets issue 12's 0.10 m; without it, it does not."""
+    def rmse(tau):
+        r = run(_mission("robustness.yaml", betas__cruise_speed_m_s=2.0, plant__wind__mean_speed_m_s=5.0,
+                         plant__wind__turbulence_sigma_m_s=1.0, companion__robust__quad_dob_tau_s=tau))
+        log = np.asarray(r.log)
+        sel = np.isin(log[:, COL["location"]], (3, 5))
+        e = log[sel][:, [COL["load_x_m"], COL["load_y_m"], COL["load_z_m"]]] - \
+            log[sel][:, [COL["ref_x_m"], COL["ref_y_m"], COL["ref_z_m"]]]
+        return float(np.sqrt((e ** 2).sum(axis=1).mean()))
+
+    with_dob, without = rmse(0.3), rmse(None)
+    assert with_dob < 0.10 < 0.15 < without, (with_dob, without)
 
 
 def test_wind_5_m_s_with_gusts_lands():
