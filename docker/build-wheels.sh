@@ -4,8 +4,12 @@
 #   docker/wheels/deps/   the dependencies' wheels (one image layer: cached while they are the same)
 #   docker/wheels/app/    longline's own wheel (the layer that changes with every commit)
 # The dependencies are fetched again only when pyproject.toml changes (FRESH=1: always).
+# The wheels are reproducible: the same tree gives the same bytes (zip times from
+# SOURCE_DATE_EPOCH, not from the checkout's file times), so Docker reuses the app layer and the
+# kernel compile after it (docker/Dockerfile) for a tree it has built before, in any clone.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+export SOURCE_DATE_EPOCH=${SOURCE_DATE_EPOCH:-315532800}  # 1980-01-01, the earliest zip time
 py=${PYTHON:-python3}
 stamp=$(sha256sum pyproject.toml | cut -c1-16)
 if [ "${FRESH:-0}" = 1 ] || [ "$(cat docker/wheels/deps/.stamp 2>/dev/null)" != "$stamp" ]; then
