@@ -15,7 +15,9 @@ compiled functions, so an edit anywhere in that set selects a fresh cache, and a
 (a CLI, a tool, a test) keeps the compiled code. Finding that set parses every file that uses
 ``njit`` (~0.2 s, in every process that imports the core); the set is remembered beside the caches
 (``compiled-sources.txt``) under a digest of every file of the packages, so it is parsed again
-only after an edit.
+only after an edit. Inside it, a function's entry is found by its file's place in the repository,
+not by its absolute path (``ProjectCacheLocator``): a second clone of the same tree compiles
+nothing.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ import os
 from pathlib import Path
 
 import numba
+from numba.core import caching as _caching
 
 #: ``numba.config.DISABLE_JIT`` mirrors ``NUMBA_DISABLE_JIT``; reported by ``longline bench``.
 JIT_ENABLED: bool = not numba.config.DISABLE_JIT
@@ -111,6 +114,41 @@ def _cache_dir() -> str:
 
 CACHE_DIR: str = _cache_dir()
 numba.config.CACHE_DIR = CACHE_DIR
+
+
+# numba >= 0.68 names its locator classes publicly and reads its list from a setting
+# (``NUMBA_CACHE_LOCATOR_CLASSES``); an older numba keeps its own locators (keyed by absolute path)
+_NUMBA_LOCATORS = (getattr(_caching, "UserProvidedCacheLocator", None) is not None
+                   and getattr(getattr(_caching, "CacheImpl", None), "_locator_classes", None) is not None
+                   and getattr(numba.config, "CACHE_LOCATOR_CLASSES", None) is not None)
+
+
+class ProjectCacheLocator(_caching.UserProvidedCacheLocator if _NUMBA_LOCATORS else object):  # type: ignore[misc]
+    """numba's locator for ``NUMBA_CACHE_DIR``, with the sub-directory named after the file's place
+    in the repository (``companion``, ``longline_base``) rather than a hash of its absolute path, so
+    that another clone of the same tree (CI's, a copy, a moved checkout) loads what this one
+    compiled instead of compiling for two minutes. Safe because numba (0.68) stamps a cached
+    function with its source file's content hash, and ``CACHE_DIR`` is named after every compiled
+    source: an entry is only loaded for the very same code. Files outside the repository are
+    left to numba's own locators."""
+
+    def __init__(self, py_func, py_file):
+        super().__init__(py_func, py_file)
+        rel = Path(py_file).resolve().parent.relative_to(_ROOT)
+        self._cache_path = os.path.join(numba.config.CACHE_DIR, "_".join(rel.parts) or "root")
+
+    @classmethod
+    def from_function(cls, py_func, py_file):
+        try:
+            Path(py_file).resolve().relative_to(_ROOT)
+        except ValueError:
+            return None
+        return super().from_function(py_func, py_file)
+
+
+if _NUMBA_LOCATORS and not numba.config.CACHE_LOCATOR_CLASSES:  # a list the user set is kept
+    numba.config.CACHE_LOCATOR_CLASSES = ",".join(
+        [f"{__name__}.ProjectCacheLocator"] + [c.__name__ for c in _caching.CacheImpl._locator_classes])
 
 
 def njit(fn):
