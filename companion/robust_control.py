@@ -28,7 +28,7 @@ import math
 from typing import NamedTuple
 
 from longline.base import vec as v
-from longline.base.filters import Deriv3
+from longline.base.filters import Deriv3, lowpass_alpha
 from longline.base.jit import njit
 from longline.base.vec import Vec3
 
@@ -108,6 +108,15 @@ def clamp_dt(dt, rc):
 
 
 @njit
+def clip_h(x, y, h_max):
+    """``(x, y)`` scaled down to length ``h_max`` if longer (the horizontal bounds of §3, §9, §10)."""
+    h = math.hypot(x, y)
+    if h > h_max:
+        return x * h_max / h, y * h_max / h
+    return x, y
+
+
+@njit
 def scheduled_gains(m_hat, rc):
     """``(k1, k2, ki)`` scheduled on the mass estimate (docs/robust-control.md §2)."""
     m_s = max(m_hat, rc.m_floor_kg)
@@ -179,11 +188,7 @@ def integral_step(i_f, e_p, ki, dt, m_hat, g, rc):
     misses)."""
     m_s = max(m_hat, rc.m_floor_kg)
     i = v.axpy(-ki * dt, e_p, i_f)
-    h_max = rc.i_max_h_frac * m_s * g
-    h = math.hypot(i[0], i[1])
-    x, y = i[0], i[1]
-    if h > h_max:
-        x, y = x * h_max / h, y * h_max / h
+    x, y = clip_h(i[0], i[1], rc.i_max_h_frac * m_s * g)
     return (x, y, min(rc.i_max_z_n, max(-rc.i_max_z_n, i[2])))
 
 
@@ -221,13 +226,9 @@ def dob_step(d_hat, tension_n, q, a_l_g, m_hat, dt, g, rc):
     if not math.isfinite(tension_n) or rc.dob_tau_s == math.inf:
         return d_hat
     raw = v.sub(v.scale(m_hat, a_l_g), v.scale(max(tension_n, 0.0), q))
-    al = 1.0 - math.exp(-dt / rc.dob_tau_s)
-    x = d_hat[0] + al * (raw[0] - d_hat[0])
-    y = d_hat[1] + al * (raw[1] - d_hat[1])
-    h_max = rc.i_max_h_frac * max(m_hat, rc.m_floor_kg) * g
-    h = math.hypot(x, y)
-    if h > h_max:
-        x, y = x * h_max / h, y * h_max / h
+    al = lowpass_alpha(dt, rc.dob_tau_s)
+    x, y = clip_h(d_hat[0] + al * (raw[0] - d_hat[0]), d_hat[1] + al * (raw[1] - d_hat[1]),
+                  rc.i_max_h_frac * max(m_hat, rc.m_floor_kg) * g)
     return (x, y, 0.0)
 
 
@@ -250,13 +251,8 @@ def quad_dob_step(d_q, f_n, quat, tension_n, q, acc_q, m_q, dt, g, rc):
     ry = m_q * acc_q[1] - f_n * r[5] + t * q[1]
     if not (math.isfinite(rx) and math.isfinite(ry)):
         return d_q
-    al = 1.0 - math.exp(-dt / rc.quad_dob_tau_s)
-    x = d_q[0] + al * (rx - d_q[0])
-    y = d_q[1] + al * (ry - d_q[1])
-    h_max = rc.quad_dob_max_frac * m_q * g
-    h = math.hypot(x, y)
-    if h > h_max:
-        x, y = x * h_max / h, y * h_max / h
+    al = lowpass_alpha(dt, rc.quad_dob_tau_s)
+    x, y = clip_h(d_q[0] + al * (rx - d_q[0]), d_q[1] + al * (ry - d_q[1]), rc.quad_dob_max_frac * m_q * g)
     return (x, y, 0.0)
 
 
@@ -332,11 +328,8 @@ def light_offset_step(i_l, e_p, dt, l, rc):
     reference against the load's horizontal error (the load hangs downwind by the lean its drag
     gives the cable; this puts it back on its reference), bounded to the cable length ``l``."""
     k = rc.light_gain_1_s
-    i = (i_l[0] - k * e_p[0] * dt, i_l[1] - k * e_p[1] * dt, 0.0)
-    n = math.hypot(i[0], i[1])
-    if n > l:
-        return (i[0] * l / n, i[1] * l / n, 0.0)
-    return i
+    x, y = clip_h(i_l[0] - k * e_p[0] * dt, i_l[1] - k * e_p[1] * dt, l)
+    return (x, y, 0.0)
 
 
 def robust_const(c, realistic: bool) -> RobustConst:
