@@ -128,6 +128,10 @@ class BlendParams(Params):
     enabled: bool | None = param(None, "-", doc="None: on for plant.model realistic")
     omega_rad_s: float = param(2.0, "rad/s", gt=0.0, le=100.0, doc="bandwidth of the blending filter")
     max_jerk_m_s3: float = param(1.0, "m/s^3", gt=0.0, le=1e3, doc="jerk limit of the blended reference")
+    start_speed_error_m_s: float = param(
+        0.25, "m/s", ge=0.0, le=100.0,
+        doc="the lift-off's blend starts at the load's measured velocity, at most this far from the "
+            "reference's (an estimator's velocity at the lift-off is not trusted further)")
 
 
 class RobustParams(Params):

@@ -101,7 +101,7 @@ def companion_const(m: Mission) -> CompanionConst:
         t_max = 4.0 * m.plant.rotors.max_thrust_per_rotor_n if m.realistic else math.inf
     return CompanionConst(tc, lc, c.filters.accel_tau_s, c.filters.cable_ff_tau_s,
                           c.filters.attitude_ff_tau_s, gc, blend, c.blend.omega_rad_s,
-                          c.blend.max_jerk_m_s3, t_max, accel_ref, rc)
+                          c.blend.max_jerk_m_s3, c.blend.start_speed_error_m_s, t_max, accel_ref, rc)
 
 
 def control_setup(m: Mission) -> ControlSetup:

@@ -66,6 +66,45 @@ def test_blending_makes_the_acceleration_continuous_with_bounded_jerk():
     assert st.v[0] == pytest.approx(0.3 * t, abs=1e-5)
 
 
+def test_the_blend_converges_from_far_starts_where_a_clipped_jerk_diverged():
+    """Session 18 (companion/blend.py): with the jerk clipped at 1 m/s^3 (ω 2 rad/s) the filter
+    diverged from a velocity error of 1.5 m/s; the bandwidth that keeps the jerk within the limit
+    converges from every start here, far ones included, and never exceeds the limit."""
+    dt, w, jmax = 0.01, 2.0, 1.0
+    zero = (0.0, 0.0, 0.0)
+    for p0, v0, a0 in ((0.0, 1.5, 0.0), (0.0, 3.0, 0.0), (0.0, -10.0, 5.0), (20.0, 3.0, -5.0),
+                       (-3.0, 1.0, 1.0), (0.3, -0.2, 0.35)):
+        st = blend_init((p0, 0.0, 0.0), (v0, 0.0, 0.0), (a0, 0.0, 0.0))
+        a_prev, worst = st.a[0], 0.0
+        for _ in range(int(150.0 / dt)):
+            st = blend_step(st, zero, zero, zero, dt, w, jmax)
+            worst = max(worst, abs(st.a[0] - a_prev) / dt)
+            a_prev = st.a[0]
+        assert abs(st.p[0]) + abs(st.v[0]) + abs(st.a[0]) < 1e-3, (p0, v0, a0, st)
+        assert worst <= jmax * (1.0 + 1e-9)
+
+
+def test_a_wild_ekf_velocity_at_the_lift_off_no_longer_flies_the_vehicle_away():
+    """Session 18: point 56 of the seed-9 grid (0.022 kg, calm). In LT the EKF swings its taut-cable
+    model over the resting load; LO starts with an estimated load velocity of several m/s, and
+    the blend started there (its clipped jerk diverged: the load landed 165 m away). Now the
+    blend's bandwidth keeps it bounded, and its start within ``start_speed_error_m_s`` of the
+    reference's velocity lands the load."""
+    from longline.tools import robustness as R
+
+    base = load_mission(EXAMPLES / "robustness.yaml")
+    assert base.companion.blend.start_speed_error_m_s == 0.25
+    p = R.points("default", 80, 9)[56]
+    assert p.values["load_mass_kg"] < 0.025 and p.values["wind_m_s"] < 0.1
+    res = {}
+    for dv in (100.0, 0.25):
+        m, r = _fly_point(base, p, blend={"start_speed_error_m_s": dv})
+        s = summarize(r)
+        res[dv] = (R.success(s, m), s["landing_error_m"])
+    assert res[100.0][0] is False and res[100.0][1] < 0.1  # out of the envelope, but home
+    assert res[0.25][0] is True
+
+
 def _paper_state(mission="paper-mass.yaml", **cc_changes):
     m = load_mission(EXAMPLES / mission)
     su = sim.build(m)
@@ -182,15 +221,16 @@ def test_lift_off_needs_the_height_for_liftoff_confirm_s():
     assert loc == 1
 
 
-def _fly_point(base, p, robust=None, **ground):
+def _fly_point(base, p, robust=None, blend=None, **ground):
     """Fly robustness grid point ``p`` by ``robust`` with ``companion.ground`` (and
-    ``companion.robust``) overrides: the mission and its flight record."""
+    ``companion.robust``, ``companion.blend``) overrides: the mission and its flight record."""
     from longline.tools import robustness as R
 
     d = R.mission_of(base, p, "robust").model_dump(by_alias=False)
     d.pop("schema_", None)
     d["companion"]["ground"].update(ground)
     d["companion"]["robust"].update(robust or {})
+    d["companion"]["blend"].update(blend or {})
     m = parse_mission(d, d["name"])
     return m, sim.run(m)
 
@@ -244,27 +284,26 @@ def test_the_lift_off_height_keeps_the_ekf_from_lifting_a_resting_load():
 
 def test_a_short_settle_sets_the_load_down_where_it_touched():
     """Session 16: in 8 FA-HLZ the load hangs at the touchdown height (3 cm) until the set-down;
-    over the default 1 s it drifted 5-9 cm on a fifth of the seed-5 grid's landings. Point 20
-    (field fixes through the EKF) reaches 8 1 cm from the landing point, drifts 9 cm and misses
-    it; with robustness.yaml's 0.3 s it drifts 4 cm and rests within 5 cm of the point. Flown
-    as measured then, without the quad's disturbance observer (§10, session 17): with it the
-    hovering load drifts less (8 cm at 1 s, 5 cm at 0.3 s, on this point) and the grid no longer
-    tells 1 s from 0.3 s (217 / 219 of 240)."""
+    over the default 1 s it drifted 5-9 cm on a fifth of the seed-5 grid's landings, and
+    robustness.yaml sets 0.3 s. Re-measured in session 18 (the quad's observer, the blend's
+    bandwidth): the three grids give 220 of 240 at 1 s and 223 at 0.3 s. Point 22 of seed 5
+    (3.7 m/s of wind) shows it: at 1 s the load drifts 7 cm in 8 and rests 0.105 m off (a miss);
+    at 0.3 s it drifts 2.5 cm and rests 0.066 m off."""
     from longline.tools import robustness as R
 
     base = load_mission(EXAMPLES / "robustness.yaml")
     assert base.companion.ground.settle_time_s == 0.3
-    p = R.points("default", 80, 5)[20]
-    drift, miss = {}, {}
+    p = R.points("default", 80, 5)[22]
+    drift, ok = {}, {}
     for settle in (1.0, 0.3):
-        r = _fly_point(base, p, {"quad_dob_tau_s": None}, settle_time_s=settle)[1]
+        m, r = _fly_point(base, p, settle_time_s=settle)
         log = r.log
         i8 = int(np.argmax(log[:, C["location"]] == 8))
         xy = [C["load_x_m"], C["load_y_m"]]
         drift[settle] = float(np.hypot(*(log[-1, xy] - log[i8, xy])))
-        miss[settle] = summarize(r)["landing_error_m"]
-    assert drift[1.0] > 0.08 and miss[1.0] > R.SUCCESS_CALM_M
-    assert drift[0.3] < 0.5 * drift[1.0] and miss[0.3] < R.SUCCESS_CALM_M
+        ok[settle] = R.success(summarize(r), m)
+    assert drift[1.0] > 0.05 and not ok[1.0]
+    assert drift[0.3] < 0.5 * drift[1.0] and ok[0.3]
 
 
 def test_the_light_load_mode_flies_a_light_load_in_wind():
