@@ -86,7 +86,7 @@ def test_the_blend_converges_from_far_starts_where_a_clipped_jerk_diverged():
 
 def test_a_wild_ekf_velocity_at_the_lift_off_no_longer_flies_the_vehicle_away():
     """Session 18: point 56 of the seed-9 grid (0.022 kg, calm). In LT the EKF swings its taut-cable
-    model over the resting load; LO starts with an estimated load velocity of several m/s, and
+    model over the resting load; LO starts with an estimated load velocity of over 2 m/s, and
     the blend started there (its clipped jerk diverged: the load landed 165 m away). Now the
     blend's bandwidth keeps it bounded, and its start within ``start_speed_error_m_s`` of the
     reference's velocity lands the load."""
