@@ -71,6 +71,9 @@ class CableEstimatorParams(Params):
                                             "non-finite frame does not count)")
     slack_margin_m: float = param(0.05, "m", ge=0.0, le=10.0,
                                   doc="a fix closer than l - max(margin, 4 std) to the quad: slack")
+    ground_margin_m: float = param(0.02, "m", ge=0.0, le=10.0,
+                                   doc="a fix less than max(margin, 4 std) above the ground is on it: "
+                                       "refused, it re-initialises the filter (the ground does not swing)")
     fix_timeout_s: float = param(0.5, "s", gt=0.0, le=60.0, doc="no accepted fix for longer: health STALE")
     max_angle_std_rad: float = param(0.05, "rad", gt=0.0, le=3.0, doc="angle std above this: health UNCERTAIN")
     compensate_latency: bool = param(True, "", doc="re-propagate from each observation's stamp")
@@ -101,8 +104,9 @@ class CableEstimatorParams(Params):
 
 
 def est_const(p: CableEstimatorParams, cable_length_m: float, quad_mass_kg: float,
-              gravity_m_s2: float, control_rate_hz: float) -> EstConst:
-    """The filter's constants; the model (l, m_q, g) is the companion's (``ModelParams``)."""
+              gravity_m_s2: float, control_rate_hz: float, ground_z_m: float = -math.inf) -> EstConst:
+    """The filter's constants; the model (l, m_q, g) is the companion's (``ModelParams``), the
+    ground's height the mission's start (``-inf``: unknown)."""
     if not (cable_length_m > 0 and quad_mass_kg > 0 and gravity_m_s2 > 0 and control_rate_hz > 0):
         raise ValueError("cable_length_m, quad_mass_kg, gravity_m_s2 and control_rate_hz must be > 0")
     n_hist = int(math.ceil(p.max_latency_s * control_rate_hz)) + 3
@@ -115,4 +119,4 @@ def est_const(p: CableEstimatorParams, cable_length_m: float, quad_mass_kg: floa
                     p.compensate_latency, n_hist, p.max_substep_s,
                     0.5 * p.air_density_kg_m3 * p.load_cd_area_m2 if p.load_drag else 0.0, p.drag_min_mass_kg,
                     p.wind_noise_m_s ** 2 if p.load_drag else 0.0, p.wind_tau_s,
-                    p.initial_wind_std_m_s ** 2 if p.load_drag else 0.0)
+                    p.initial_wind_std_m_s ** 2 if p.load_drag else 0.0, float(ground_z_m), p.ground_margin_m)

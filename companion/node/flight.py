@@ -26,6 +26,7 @@ sends MAV_CMD_DO_GRIPPER (release, param3 = the amount in kg); a positive change
 
 from __future__ import annotations
 
+import math
 import queue
 import signal
 import time
@@ -353,7 +354,8 @@ class Companion(ManyFlights, CommandsMixin, BusyMixin, FlightEndMixin):
         """A fresh measurement (nothing of an earlier flight or boot), with this process's cable
         estimator between low-rate load reports, at the flight's control rate."""
         rate = 1.0 / self.setup.control_dt_s if self.setup is not None else 250.0
-        return LoadMeasurement(self.cable_estimator == "ekf", rate)
+        ground = self.mission.start.z_m if self.mission is not None else -math.inf
+        return LoadMeasurement(self.cable_estimator == "ekf", rate, ground)
 
     def _commands_pending(self) -> bool:
         """A command sent less than ``ACK_HOLD_S`` ago is still unanswered: the arming and mode

@@ -57,7 +57,7 @@ def cable_measurement(p_l, v_l, p_q, v_q, quat) -> Measurement | None:
 class LoadMeasurement:
     """The measurement for the latest quad state (keeps the estimate between load reports)."""
 
-    def __init__(self, estimator: bool = False, rate_hz: float = 250.0) -> None:
+    def __init__(self, estimator: bool = False, rate_hz: float = 250.0, ground_z_m: float = -math.inf) -> None:
         # the EKF path (``longline companion --cable-estimator ekf``) is not the default: it
         # flies the low-rate scenarios (tests/processes/test_companion_lowrate.py) no better
         # than the eq-12 bridge (docs/estimator.md, "In the companion process")
@@ -65,6 +65,7 @@ class LoadMeasurement:
         self.est: tuple | None = None  # (q, w_c, t_us) of the estimate
         self.estimator = estimator
         self.rate_hz = rate_hz
+        self.ground_z_m = ground_z_m  # the mission's start: a fix on it re-initialises a refusing EKF
         self.ekf: tuple | None = None  # (EstConst, EstState)
         self._ten = (math.nan, -1)  # (last tension value, vehicle stamp it changed) [N, µs]
 
@@ -128,7 +129,8 @@ class LoadMeasurement:
             ok, q0, w0 = cable_state(view.p_l, view.v_l, quad[0], quad[1])
             if not ok:
                 return None
-            c = est_const(EKF_PARAMS, model.cable_length_m, model.quad_mass_kg, model.gravity_m_s2, self.rate_hz)
+            c = est_const(EKF_PARAMS, model.cable_length_m, model.quad_mass_kg, model.gravity_m_s2, self.rate_hz,
+                          self.ground_z_m)
             self.ekf = (c, ce.est_init(c, t_s, inp, q0, w0))
         c, st = self.ekf
         st = ce.est_predict(st, t_s, inp, c)

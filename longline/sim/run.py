@@ -103,7 +103,7 @@ def load_obs(m: Mission, ratio: int, dt_s: float) -> LoadObsConst:
                                                     velocity_noise_std_m_s=max(sp.load_velocity_noise_std_m_s, 5e-3),
                                                     latency_s=min(age, 0.25)))
     cm = m.companion.model
-    ec = est_const(p, cm.cable_length_m, cm.quad_mass_kg, cm.gravity_m_s2, 1.0 / (ratio * dt_s))
+    ec = est_const(p, cm.cable_length_m, cm.quad_mass_kg, cm.gravity_m_s2, 1.0 / (ratio * dt_s), m.start.z_m)
     return LoadObsConst(n_fix, int(round(sp.load_latency_s / dt_s)), int(ratio), float(dt_s),
                         bool(sp.load_fix_velocity), ec)
 

@@ -10,6 +10,7 @@ and without latency compensation, and the compiled per-step cost.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from functools import cache
@@ -48,7 +49,8 @@ def trajectory(name: str) -> tuple[Trajectory, float, int, object]:
 def const_for(m, ratio: int, dt_s: float, **over) -> ce.EstConst:
     p = CableEstimatorParams(**over)
     mp = m.companion.model
-    return est_const(p, mp.cable_length_m, mp.quad_mass_kg, mp.gravity_m_s2, 1.0 / (dt_s * ratio))
+    ground = m.start.z_m if m.realistic else -math.inf  # the paper plant has no ground
+    return est_const(p, mp.cable_length_m, mp.quad_mass_kg, mp.gravity_m_s2, 1.0 / (dt_s * ratio), ground)
 
 
 def evaluate(name: str, **over) -> dict:

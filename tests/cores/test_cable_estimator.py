@@ -120,6 +120,47 @@ def test_the_drag_model_carries_a_steady_wind():
     assert acc_off > 2.0 and ang_off > 2.0 * ang_on, errs
 
 
+def test_a_refused_fix_on_the_ground_re_initialises_the_filter():
+    """Session 18 (docs/estimator.md, "Slack and near-zero tension"): over a resting load the
+    taut-cable model can swing away from the fixes (in LT the quad hovers 0.735 m over it on a
+    0.75 m cable). A fix on the ground that the gate refuses then re-initialises the filter from
+    its geometry at once; without a ground (or off it) it is refused, as before."""
+    for ground, snaps in ((0.0, True), (-math.inf, False)):
+        c = est_const(CableEstimatorParams(), L_M, 0.42, 9.81, 250.0, ground)
+        inp = _hover_input()
+        st = ce.est_init(c, 0.0, inp, (0.0, 0.0, 1.0), (0.0, 0.0, 0.0))
+        rest = ce.LoadFix((0.0, 0.0, 0.005), (0.0, 0.0, 0.0), True)
+        t = 0.0
+        for k in range(1, 500):  # converge on the load below the quad
+            t = k * 0.004
+            st = ce.est_predict(st, t, inp, c)
+            if k % 25 == 0:
+                st = ce.est_update_load_fix(st, t, rest, c)
+        assert st.n_rej == 0
+        # the quad 0.3 m aside, 0.735 m from the load (taut by the geometry): the model carries
+        # the load along with it
+        moved = _hover_input((0.3, 0.0, 0.005 + math.sqrt(0.735 ** 2 - 0.3 ** 2)))
+        st = ce.est_predict(st, t + 0.004, moved, c)
+        n_acc, n_bad = st.n_acc, st.n_bad
+        st = ce.est_update_load_fix(st, t + 0.004, rest, c)
+        out = ce.est_output(st, t + 0.004, c)
+        err = float(np.linalg.norm(np.subtract(out.p_l, rest.p_l)))
+        if snaps:
+            assert st.n_acc == n_acc + 1 and err < 0.02 and st.mode == ce.TAUT
+        else:
+            assert st.n_bad == n_bad + 1 and err > 0.25
+    high = est_const(CableEstimatorParams(), L_M, 0.42, 9.81, 250.0, -1.0)  # the load 1 m above it
+    st = ce.est_init(high, 0.0, _hover_input(), (0.0, 0.0, 1.0), (0.0, 0.0, 0.0))
+    for k in range(1, 500):
+        st = ce.est_predict(st, k * 0.004, _hover_input(), high)
+        if k % 25 == 0:
+            st = ce.est_update_load_fix(st, k * 0.004, ce.LoadFix((0.0, 0.0, 0.005), (0.0, 0.0, 0.0), True), high)
+    st = ce.est_predict(st, 2.0, _hover_input((0.3, 0.0, 0.005 + math.sqrt(0.735 ** 2 - 0.3 ** 2))), high)
+    n_bad = st.n_bad
+    st = ce.est_update_load_fix(st, 2.0, ce.LoadFix((0.0, 0.0, 0.005), (0.0, 0.0, 0.0), True), high)
+    assert st.n_bad == n_bad + 1  # in the air a far fix is still an outlier
+
+
 def test_garbage_and_outliers_are_rejected_and_covariance_stays_positive_definite():
     c = _const()
     inp = _hover_input()

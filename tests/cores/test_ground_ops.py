@@ -84,25 +84,25 @@ def test_the_blend_converges_from_far_starts_where_a_clipped_jerk_diverged():
         assert worst <= jmax * (1.0 + 1e-9)
 
 
-def test_a_wild_ekf_velocity_at_the_lift_off_no_longer_flies_the_vehicle_away():
-    """Session 18: point 56 of the seed-9 grid (0.022 kg, calm). In LT the EKF swings its taut-cable
-    model over the resting load; LO starts with an estimated load velocity of over 2 m/s, and
-    the blend started there (its clipped jerk diverged: the load landed 165 m away). Now the
-    blend's bandwidth keeps it bounded, and its start within ``start_speed_error_m_s`` of the
-    reference's velocity lands the load."""
+def test_the_lift_off_starts_from_the_resting_load_not_a_swinging_estimate():
+    """Session 18: point 56 of the seed-9 grid (0.022 kg, calm). In LT the quad hovers 0.735 m
+    over the resting load on a 0.75 m cable; the EKF's taut-cable model swung 0.75 m away from
+    the fixes, which its gate refused, and LO started there at over 2 m/s (the blend then
+    diverged: the load landed 165 m away). Now a refused fix on the ground re-initialises the
+    filter (docs/estimator.md): in LT the estimate stays within 0.1 m of the load, and the
+    flight succeeds."""
     from longline.tools import robustness as R
 
     base = load_mission(EXAMPLES / "robustness.yaml")
-    assert base.companion.blend.start_speed_error_m_s == 0.25
     p = R.points("default", 80, 9)[56]
     assert p.values["load_mass_kg"] < 0.025 and p.values["wind_m_s"] < 0.1
-    res = {}
-    for dv in (100.0, 0.25):
-        m, r = _fly_point(base, p, blend={"start_speed_error_m_s": dv})
-        s = summarize(r)
-        res[dv] = (R.success(s, m), s["landing_error_m"])
-    assert res[100.0][0] is False and res[100.0][1] < 0.1  # out of the envelope, but home
-    assert res[0.25][0] is True
+    m, r = _fly_point(base, p)
+    log = r.log
+    lt = log[:, C["location"]] == 10
+    est = log[lt][:, [C["ref_x_m"], C["ref_y_m"], C["ref_z_m"]]]  # in 9-14 the reference is p_l measured
+    true = log[lt][:, [C["load_x_m"], C["load_y_m"], C["load_z_m"]]]
+    assert lt.any() and float(np.max(np.linalg.norm(est - true, axis=1))) < 0.1
+    assert R.success(summarize(r), m)
 
 
 def _paper_state(mission="paper-mass.yaml", **cc_changes):
