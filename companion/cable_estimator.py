@@ -79,8 +79,7 @@ class EstConst(NamedTuple):
     q_wind: float  # PSD of the random walk on the horizontal wind w [(m/s)^2/s]
     wind_tau_s: float  # w decays to 0 with this time constant when unobserved [s]
     p0_wind: float  # initial variance of w, horizontal [(m/s)^2]; 0 with q_wind 0: the 6-state filter
-    ground_z: float  # the ground's height [m] (-inf: unknown)
-    ground_margin_m: float  # a fix less than max(this, 4 std) above it is on the ground
+    ground_top_z: float  # a fix below this height is on the ground [m] (-inf: no ground known)
 
 
 class QuadInput(NamedTuple):
@@ -495,7 +494,7 @@ def _observe(st, t_obs, kind, obs, c):
         else:
             z, hx, H, Rd = _measure(kind, q, w, p_q, v_q, obs, c)
             q, w, wnd, P, nis, accepted = _kalman(q, w, wnd, P, z, hx, H, Rd, c.gate)
-            if not accepted and pl[2] - c.ground_z < max(c.ground_margin_m, 4.0 * math.sqrt(c.pos_var)):
+            if not accepted and pl[2] < c.ground_top_z:
                 # a fix on the ground that the filter refuses: the ground does not swing, the
                 # filter's pendulum does (a taut-looking cable over a resting load): its geometry
                 q, w, wnd, P, len_m = _reinit(p_q, v_q, obs, has_vel, wnd, P, c)

@@ -40,7 +40,7 @@ class CompanionConst(NamedTuple):
     blend_on: bool
     blend_omega_rad_s: float
     blend_max_jerk_m_s3: float
-    blend_start_dv_m_s: float  # the lift-off's blend starts at the load's velocity within this of the reference's
+    blend_start_speed_error_m_s: float  # the lift-off's blend starts at the load's velocity within this of the reference's
     thrust_max_n: float  # inf: unlimited
     accel_from_reference: bool  # a of eqs (17), (26) from the reference instead of measured
     robust: RobustConst  # robust.on: the `robust` controller (docs/robust-control.md), else the paper's
@@ -169,10 +169,8 @@ def _ground_step(st, meas, dt, cc, m_q):
         auto = AutomatonState(am.LO, s_m, 0.0, 0.0, h_m, cc.traj.climb_rate_m_s, st.auto.leg, 0.0)
         m_hat = min(max((f_vec[2] - m_q * lc.g) / lc.g, lc.m_min), lc.m_max)  # the rest is the load's
         r0 = am.reference(auto, cc.traj)
-        dv = v.sub(meas.v_l, r0.v)  # an estimator's velocity at the lift-off is not trusted further
-        n_dv = v.norm(dv)
-        if n_dv > cc.blend_start_dv_m_s:
-            dv = v.scale(cc.blend_start_dv_m_s / n_dv, dv)
+        # an estimator's velocity at the lift-off is not trusted further
+        dv = v.clip_norm(v.sub(meas.v_l, r0.v), cc.blend_start_speed_error_m_s)
         blend = blend_init(r0.p, v.add(r0.v, dv), zero)
     if v.norm(f_vec) > 0.0:
         r_d = desired_rotation(f_vec, cc.traj.t)

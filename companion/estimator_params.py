@@ -119,4 +119,5 @@ def est_const(p: CableEstimatorParams, cable_length_m: float, quad_mass_kg: floa
                     p.compensate_latency, n_hist, p.max_substep_s,
                     0.5 * p.air_density_kg_m3 * p.load_cd_area_m2 if p.load_drag else 0.0, p.drag_min_mass_kg,
                     p.wind_noise_m_s ** 2 if p.load_drag else 0.0, p.wind_tau_s,
-                    p.initial_wind_std_m_s ** 2 if p.load_drag else 0.0, float(ground_z_m), p.ground_margin_m)
+                    p.initial_wind_std_m_s ** 2 if p.load_drag else 0.0,
+                    float(ground_z_m) + max(p.ground_margin_m, 4.0 * p.load_fix.position_noise_std_m))

@@ -63,6 +63,15 @@ def norm(a):
 
 
 @njit
+def clip_norm(a, n_max):
+    """``a`` scaled down to length ``n_max`` if longer."""
+    n = norm(a)
+    if n > n_max:
+        return scale(n_max / n, a)
+    return a
+
+
+@njit
 def normalize(a):
     n = norm(a)
     return (a[0] / n, a[1] / n, a[2] / n)
